@@ -36,8 +36,9 @@ void bind_interpolation(py::module_& m) {
       "(len(grid_y), len(grid_x)). method: 'linear' (Delaunay barycentric) or 'mls'.");
   m.def("default_mls_radius", &forcemap::default_mls_radius, py::arg("xy"),
         py::call_guard<py::gil_scoped_release>(),
-        "The MLS support radius used when radius=0: 4 × the 95th-percentile Delaunay "
-        "circumradius.");
+        "The MLS support radius used when radius=0: 4 × the 95th percentile of the "
+        "circumradii of the Delaunay triangles whose circumcentre lies in the samples' convex "
+        "hull.");
   m.def(
       "delaunay",
       [](const Eigen::Ref<const RowMatrixX>& xy) {

@@ -322,17 +322,76 @@ Prepared prepare(const Eigen::Ref<const RowMatrixX>& xy,
   return p;
 }
 
-double circumradius_p95(const Points2& p, const Triangulation& tri) {
-  std::vector<double> r(tri.size());
+// Whether (qx, qy) lies in the convex polygon `hull` (indices into p, counter-clockwise,
+// collinear vertices allowed), within tol (a distance): the fan wedge from hull[0] that holds
+// the point is found by bisection, so a test costs O(log h).
+bool in_convex_hull(const Points2& p, const std::vector<std::int32_t>& hull, double qx, double qy,
+                    double tol) {
+  const auto m = static_cast<std::ptrdiff_t>(hull.size());
+  if (m < 3) return false;
+  const double x0 = p(hull[0], 0), y0 = p(hull[0], 1);
+  // Twice the signed area of (a, b, q): positive when q is left of a -> b (inside a CCW edge).
+  auto cross = [&](double ax, double ay, double bx, double by) {
+    return (bx - ax) * (qy - ay) - (by - ay) * (qx - ax);
+  };
+  // q is left of a -> b or within tol of its line; no square root in the common case.
+  auto left_within = [&](double ax, double ay, double bx, double by) {
+    const double c = cross(ax, ay, bx, by);
+    return c >= 0 || c * c <= tol * tol * ((bx - ax) * (bx - ax) + (by - ay) * (by - ay));
+  };
+  auto hx = [&](std::ptrdiff_t k) { return p(hull[k], 0); };
+  auto hy = [&](std::ptrdiff_t k) { return p(hull[k], 1); };
+  if (!left_within(x0, y0, hx(1), hy(1)) || !left_within(hx(m - 1), hy(m - 1), x0, y0))
+    return false;
+  std::ptrdiff_t lo = 1, hi = m - 1;  // q is left of ray lo, not left of ray hi
+  while (hi - lo > 1) {
+    const std::ptrdiff_t mid = (lo + hi) / 2;
+    if (cross(x0, y0, hx(mid), hy(mid)) >= 0)
+      lo = mid;
+    else
+      hi = mid;
+  }
+  return left_within(hx(lo), hy(lo), hx(lo + 1), hy(lo + 1));
+}
+
+// The 95th percentile of the empty-circle radii of the samples, the scale of the default MLS
+// radius (× 4) and of build_force_map's gap rule (× 1.25).
+//
+// Every Delaunay circumcircle is empty, but only a circle centred inside the samples' convex
+// hull measures a gap in the data (the classic largest-empty-circle problem). One centred
+// outside is empty because nothing was sampled there: a cap between near-collinear samples of
+// the outermost sweep lines, where micrometres of tracking jitter make the hull bend, has a
+// circumradius of millimetres to metres (4 × p95 was 62 mm on 10 lines 2 mm apart with 1 µm
+// of jitter, 4 mm without), and on scattered data the boundary's outward circles inflate the
+// percentile the more the fewer the samples (11 spacings at N = 100, 5 at 20,000). A shape filter
+// (min angle, radius-edge ratio) cannot tell those caps from the legitimate needles between
+// two sweep lines (0.1 × 2 mm, angles 3° and 88°), and the hull test needs no threshold. Only
+// when no circumcentre lies in the hull (a handful of samples) are all circles used.
+double empty_circle_p95(const Points2& p, const Triangulation& tri) {
+  const double extent = std::max(p.col(0).maxCoeff() - p.col(0).minCoeff(),
+                                 p.col(1).maxCoeff() - p.col(1).minCoeff());
+  // Right triangles with their hypotenuse on the hull have their centre on it: keep them.
+  const double tol = 1e-9 * extent;
+  std::vector<double> inside, all(tri.size());
+  inside.reserve(tri.size());
   for (std::size_t t = 0; t < tri.size(); ++t) {
     const auto a = p.row(tri.triangles[3 * t]), b = p.row(tri.triangles[3 * t + 1]),
                c = p.row(tri.triangles[3 * t + 2]);
-    const double la = (b - c).norm(), lb = (a - c).norm(), lc = (a - b).norm();
-    const double area2 = std::abs((b(0) - a(0)) * (c(1) - a(1)) - (b(1) - a(1)) * (c(0) - a(0)));
-    r[t] = area2 > 0 ? la * lb * lc / (2.0 * area2) : std::numeric_limits<double>::infinity();
+    // Circumcentre relative to a.
+    const double bx = b(0) - a(0), by = b(1) - a(1), cx = c(0) - a(0), cy = c(1) - a(1);
+    const double d = 2.0 * (bx * cy - by * cx);
+    if (d == 0.0) {
+      all[t] = std::numeric_limits<double>::infinity();
+      continue;
+    }
+    const double b2 = bx * bx + by * by, c2 = cx * cx + cy * cy;
+    const double ux = (cy * b2 - by * c2) / d, uy = (bx * c2 - cx * b2) / d;
+    all[t] = std::hypot(ux, uy);
+    if (in_convex_hull(p, tri.hull, a(0) + ux, a(1) + uy, tol)) inside.push_back(all[t]);
   }
+  std::vector<double>& r = inside.empty() ? all : inside;
   const std::size_t k = static_cast<std::size_t>(0.95 * static_cast<double>(r.size() - 1));
-  std::nth_element(r.begin(), r.begin() + k, r.end());
+  std::nth_element(r.begin(), r.begin() + static_cast<std::ptrdiff_t>(k), r.end());
   return r[k];
 }
 
@@ -347,7 +406,7 @@ InterpolationMethod parse_interpolation_method(const std::string& name) {
 double default_mls_radius(const Eigen::Ref<const RowMatrixX>& xy) {
   const Eigen::VectorXd zeros = Eigen::VectorXd::Zero(xy.rows());
   const Prepared p = prepare(xy, zeros);
-  return 4.0 * circumradius_p95(p.merged.xy, p.tri);
+  return 4.0 * empty_circle_p95(p.merged.xy, p.tri);
 }
 
 RowMatrixX interpolate_grid(const Eigen::Ref<const RowMatrixX>& xy,
@@ -368,8 +427,7 @@ RowMatrixX interpolate_grid(const Eigen::Ref<const RowMatrixX>& xy,
   rasterize_linear(pts, p.merged.values, p.tri, grid_x, grid_y, out, inside, options.threads);
   if (options.method == InterpolationMethod::Linear) return out;
 
-  const double radius =
-      options.radius > 0 ? options.radius : 4.0 * circumradius_p95(pts, p.tri);
+  const double radius = options.radius > 0 ? options.radius : 4.0 * empty_circle_p95(pts, p.tri);
   const Buckets buckets(pool_samples(pts, p.merged.values, radius * options.pool_fraction), radius);
   const auto ny = static_cast<std::size_t>(grid_y.size());
   parallel_for_dynamic(

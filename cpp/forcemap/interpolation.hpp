@@ -38,10 +38,12 @@ RowMatrixX interpolate_grid(const Eigen::Ref<const RowMatrixX>& xy,
                             const Eigen::Ref<const Eigen::VectorXd>& grid_y,
                             const InterpolationOptions& options = {});
 
-// The default MLS radius: four times the 95th percentile of the Delaunay circumradii, i.e. of
-// the largest empty circles among the samples. On a sweep raster that is two to three line
-// spacings, so a node midway between two lines still sees three lines and the quadratic fit is
-// determined; on scattered samples of spacing s it is about 4 s (≈ 50 samples per fit).
+// The default MLS radius: four times the 95th percentile of the largest empty circles among
+// the samples, i.e. of the circumradii of the Delaunay triangles whose circumcentre lies in the
+// samples' convex hull (all of them if none does). On a sweep raster that is two line spacings,
+// so a node midway between two lines still sees three lines and the quadratic fit is
+// determined, whatever the tracking jitter; on scattered samples of spacing s it is about 5 s
+// (≈ 75 samples per fit).
 double default_mls_radius(const Eigen::Ref<const RowMatrixX>& xy);
 
 }  // namespace rmis::forcemap

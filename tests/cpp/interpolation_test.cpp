@@ -10,6 +10,7 @@
 using rmis::RowMatrixX;
 using rmis::forcemap::InterpolationMethod;
 using rmis::forcemap::InterpolationOptions;
+using rmis::forcemap::default_mls_radius;
 using rmis::forcemap::interpolate_grid;
 
 namespace {
@@ -29,6 +30,21 @@ Samples random_samples(int n, unsigned seed, F f) {
     s.v[i] = f(s.xy(i, 0), s.xy(i, 1));
   }
   return s;
+}
+
+// A palpation raster: `lines` sweep lines 2 mm apart along x, samples 0.1 mm apart on each, and
+// seeded Gaussian tracking jitter of `jitter` (m) on both coordinates.
+RowMatrixX sweep_raster(int lines, int per_line, double jitter, unsigned seed = 1) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, jitter > 0 ? jitter : 1.0);
+  RowMatrixX xy(lines * per_line, 2);
+  for (int l = 0; l < lines; ++l)
+    for (int k = 0; k < per_line; ++k) {
+      const int i = l * per_line + k;
+      xy(i, 0) = k * 0.1e-3, xy(i, 1) = l * 2e-3;
+      if (jitter > 0) xy(i, 0) += noise(rng), xy(i, 1) += noise(rng);
+    }
+  return xy;
 }
 
 Eigen::VectorXd linspace(int n, double a, double b) { return Eigen::VectorXd::LinSpaced(n, a, b); }
@@ -114,7 +130,7 @@ TEST(Interpolation, MlsSmoothsNoiseWhileLinearKeepsIt) {
       e_lin += std::pow(lin(i, j) - f(g[j], g[i]), 2);
       e_mls += std::pow(mls(i, j) - f(g[j], g[i]), 2);
     }
-  EXPECT_LT(e_mls, 0.4 * e_lin);  // measured 0.20 with the default radius
+  EXPECT_LT(e_mls, 0.4 * e_lin);  // measured 0.23 with the default radius
 }
 
 TEST(Interpolation, ResultDoesNotDependOnThreadCount) {
@@ -141,6 +157,57 @@ TEST(Interpolation, DuplicateSamplesAreAveraged) {
   const Eigen::VectorXd g = linspace(2, 0, 1);
   const RowMatrixX out = interpolate_grid(xy, v, g, g, with(InterpolationMethod::Linear));
   EXPECT_DOUBLE_EQ(out(1, 1), 3.0);
+}
+
+TEST(Interpolation, DefaultRadiusIgnoresTrackingJitterOnASweepRaster) {
+  // Without jitter the largest empty circles sit between two lines (radius ≈ 1 mm): four of
+  // them is two line spacings.
+  const double clean = default_mls_radius(sweep_raster(10, 200, 0.0));
+  EXPECT_NEAR(clean, 4e-3, 0.1e-3);
+  // 1 µm of jitter bends the outer lines into caps whose circumcircles, centred outside the
+  // samples' hull, have radii of metres; they used to set the radius (67 mm here).
+  for (unsigned seed : {1u, 2u, 3u}) {
+    const double jittered = default_mls_radius(sweep_raster(10, 200, 1e-6, seed));
+    EXPECT_LT(jittered, 2.0 * clean) << "seed " << seed;
+    EXPECT_GT(jittered, 0.5 * clean) << "seed " << seed;
+    EXPECT_LT(jittered, 20e-3) << "seed " << seed;
+  }
+}
+
+TEST(Interpolation, DefaultRadiusIsAboutFiveSpacingsOnScatterWhateverItsSize) {
+  // Circles centred outside the hull made it grow as the samples get fewer (11 spacings at
+  // N = 100, 5 at N = 20,000): only the empty circles among the samples count now.
+  for (int n : {100, 2000, 20000}) {
+    const Samples s = random_samples(n, 13, [](double, double) { return 0.0; });
+    const double spacing = 0.04 / std::sqrt(static_cast<double>(n));
+    const double r = default_mls_radius(s.xy);
+    EXPECT_GT(r, 4.0 * spacing) << n << " samples";
+    EXPECT_LT(r, 6.0 * spacing) << n << " samples";
+  }
+}
+
+TEST(Interpolation, MlsWithDefaultRadiusIsAccurateOnAJitteredRaster) {
+  auto bump = [](double x, double y) {
+    return 0.5 + 0.3 * std::exp(-(std::pow(x - 0.010, 2) + std::pow(y - 0.009, 2)) /
+                                (2 * 0.006 * 0.006));
+  };
+  const RowMatrixX xy = sweep_raster(10, 200, 1e-6);
+  Eigen::VectorXd v(xy.rows());
+  for (Eigen::Index i = 0; i < xy.rows(); ++i) v[i] = bump(xy(i, 0), xy(i, 1));
+  const Eigen::VectorXd gx = linspace(80, 0.0, 0.0199), gy = linspace(73, 0.0, 0.018);
+  const RowMatrixX out = interpolate_grid(xy, v, gx, gy, with(InterpolationMethod::Mls));
+  double worst = 0;
+  int mapped = 0;
+  for (int i = 0; i < gy.size(); ++i)
+    for (int j = 0; j < gx.size(); ++j)
+      if (!std::isnan(out(i, j))) {
+        ++mapped;
+        worst = std::max(worst, std::abs(out(i, j) - bump(gx[j], gy[i])));
+      }
+  EXPECT_GT(mapped, 0.95 * gx.size() * gy.size());
+  // Measured 5.7e-4 of the bump's 0.3 (4 mm radius); the old 67 mm radius fitted one quadratic
+  // to the whole raster and was off by 0.09.
+  EXPECT_LT(worst, 2e-3);
 }
 
 // The message starts with "name:", the argument's name and a colon.

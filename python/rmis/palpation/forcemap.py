@@ -61,10 +61,12 @@ def interpolate_force_map(
 
 
 def default_mls_radius(xy) -> float:
-    """The MLS radius used by default: 4 × the 95th-percentile Delaunay circumradius (m).
+    """The MLS radius used by default (m): 4 × the 95th percentile of the samples' largest
+    empty circles, the circumcircles of the Delaunay triangles centred inside their convex hull.
 
-    That is two to three line spacings on a sweep raster (so a node midway between lines still
-    sees three lines and the quadratic fit is determined) and about 4 sample spacings on
-    scattered data.
+    That is about two line spacings on a sweep raster (so a node midway between lines still
+    sees three lines and the quadratic fit is determined) and about 5 sample spacings on
+    scattered data. Circles centred outside the hull are left out: micrometres of tracking
+    jitter bend a raster's outer lines into slivers whose circumcircles span metres.
     """
     return _core.forcemap.default_mls_radius(as_array(xy, "xy", 2, cols=2))

@@ -5,6 +5,7 @@ import pytest
 from scipy.interpolate import griddata
 
 from rmis.palpation import default_mls_radius, interpolate_force_map
+from rmis.palpation.fm import GAP_FACTOR
 
 
 def _raster(rng, lines=20, per_line=1000, jitter=20e-6):
@@ -62,9 +63,49 @@ def test_mls_is_accurate_and_smooth_on_a_sweep_raster():
 def test_default_radius_follows_the_line_spacing():
     rng = np.random.default_rng(6)
     r = default_mls_radius(_raster(rng, lines=11, per_line=200))
-    # 11 lines over 38 mm, 3.8 mm apart: the radius spans two to three line spacings, so a node
+    # 11 lines over 38 mm, 3.8 mm apart: the radius spans about two line spacings, so a node
     # midway between lines sees three of them.
     assert 1.5 * 3.8e-3 < r < 3 * 3.8e-3
+
+
+def _palpation_raster(seed=None, jitter=0.0):
+    """10 lines × 200 samples: 2 mm apart, 0.1 mm along each, seeded Gaussian jitter (m)."""
+    y = np.repeat(np.arange(10) * 2e-3, 200)
+    x = np.tile(np.arange(200) * 0.1e-3, 10)
+    xy = np.column_stack([x, y])
+    if jitter:
+        xy = xy + np.random.default_rng(seed).normal(0.0, jitter, xy.shape)
+    return xy
+
+
+def _bump(xy):
+    return 0.5 + 0.3 * np.exp(-((xy[:, 0] - 0.010) ** 2 + (xy[:, 1] - 0.009) ** 2) / (2 * 0.006**2))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_default_radius_ignores_tracking_jitter_on_a_raster(seed):
+    clean = default_mls_radius(_palpation_raster())
+    assert clean == pytest.approx(4e-3, rel=0.05)  # two line spacings
+    # 1 µm of jitter bends the outer lines into slivers whose circumcircles, centred outside
+    # the samples' hull, span metres; they made the radius 60-65 mm.
+    jittered = default_mls_radius(_palpation_raster(seed, jitter=1e-6))
+    assert clean / 2 < jittered < 2 * clean
+    assert jittered < 20e-3
+    # build_force_map's gap rule keeps GAP_FACTOR × radius / 4: between half a line spacing and
+    # one, so it keeps the nodes between lines and drops those past the samples.
+    assert 1e-3 < GAP_FACTOR * jittered / 4 < 2e-3
+
+
+def test_mls_with_default_radius_is_accurate_on_a_jittered_raster():
+    xy = _palpation_raster(3, jitter=1e-6)
+    gx, gy = np.linspace(0.0, 0.0199, 80), np.linspace(0.0, 0.018, 73)
+    gxx, gyy = np.meshgrid(gx, gy)
+    truth = _bump(np.column_stack([gxx.ravel(), gyy.ravel()])).reshape(gxx.shape)
+    mls = interpolate_force_map(xy, _bump(xy), gx, gy, method="mls")
+    assert np.isfinite(mls).mean() > 0.95
+    # Measured 5.7e-4 of the bump's 0.3; with the old 62 mm radius one quadratic spanned the
+    # raster and missed by 0.08.
+    assert np.nanmax(np.abs(mls - truth)) < 2e-3
 
 
 def test_duplicates_are_merged_by_averaging():
