@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import math
 import sys
 from pathlib import Path
 
@@ -33,38 +32,13 @@ if str(_ROOT / "python") not in sys.path:  # run from a source tree without an i
 from rmis.plant.robot import (  # noqa: E402
     BALL_RADIUS,
     DEFAULT_SHAFT_LENGTH,
+    axis_angle_pose,
     load_chain,
+    pose_matrix,
     tool_urdf_path,
 )
 
 DEFAULT_OUT = _ROOT / "tests" / "cpp" / "fixtures" / "ur5e_chain.txt"
-
-
-def _quat_matrix(q) -> np.ndarray:
-    x, y, z, w = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _pose(pos, orn) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3] = _quat_matrix(orn)
-    t[:3, 3] = pos
-    return t
-
-
-def _rot(axis, angle) -> np.ndarray:
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    t = np.eye(4)
-    t[:3, :3] = np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
-    return t
 
 
 def bullet_link_poses(client, body: int, q) -> dict[str, np.ndarray]:
@@ -81,9 +55,13 @@ def bullet_link_poses(client, body: int, q) -> dict[str, np.ndarray]:
         parent = info[16]
         dyn = client.getDynamicsInfo(body, parent)
         o = info[15]
-        t = frames[parent] @ _pose(dyn[3], dyn[4]) @ _pose(info[14], (-o[0], -o[1], -o[2], o[3]))
+        t = (
+            frames[parent]
+            @ pose_matrix(dyn[3], dyn[4])
+            @ pose_matrix(info[14], (-o[0], -o[1], -o[2], o[3]))
+        )
         if info[2] == pybullet.JOINT_REVOLUTE:
-            t = t @ _rot(info[13], q[k])
+            t = t @ axis_angle_pose(info[13], q[k])
             k += 1
         frames[j] = t
         out[info[12].decode()] = t

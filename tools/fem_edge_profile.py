@@ -15,6 +15,9 @@ the RMS difference of N, the shift of the N = 0.5 edge location (mm), the 10-90 
 and the plateau contrasts F_tumour / F_tissue. It writes a PNG of the profiles.
 
 Usage: tools/fem_edge_profile.py [--out docs/figures/fem_edge_profile.png] [--quick]
+
+The factorisations use MKL PARDISO through pypardiso when it is installed (`pip install -e .[fem]`)
+and fall back to SciPy's SuperLU without it (fine for --quick, slow at the default pitch).
 """
 
 from __future__ import annotations

@@ -14,6 +14,9 @@ psi(x) = F_fem / F_lin = 1 + c1 x + c2 x^2 (x = delta / R) and the depth up to w
 which `rmis.plant.contact.LARGE_DEFORMATION` holds.
 
 Usage: tools/fem_large_indentation.py [--max-depth 3] [--law neo-hookean|ecoflex-0030-50T] [--quick]
+
+The linear solves use MKL PARDISO through pypardiso when it is installed (`pip install -e .[fem]`)
+and fall back to SciPy's SuperLU without it.
 """
 
 from __future__ import annotations

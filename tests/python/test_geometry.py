@@ -23,40 +23,6 @@ from rmis.geometry import (
 )
 
 
-def cube(size=1.0, center=(0.0, 0.0, 0.0)) -> TriangleMesh:
-    """A closed, outward-facing cube of 8 vertices and 12 triangles."""
-    v = np.array(
-        [[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]
-    ) * size + np.asarray(center)
-    # Quads as (a, b, c, d) counter-clockwise seen from outside.
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    f = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
-    return TriangleMesh(v, np.array(f))
-
-
-def uv_sphere(radius=1.0, n_lat=24, n_lon=48, center=(0.0, 0.0, 0.0)) -> TriangleMesh:
-    """A closed sphere: two poles plus latitude rings, outward winding."""
-    th = np.linspace(0, np.pi, n_lat + 1)[1:-1]
-    ph = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
-    ring = np.stack(
-        [
-            np.outer(np.sin(th), np.cos(ph)),
-            np.outer(np.sin(th), np.sin(ph)),
-            np.outer(np.cos(th), np.ones_like(ph)),
-        ],
-        axis=-1,
-    ).reshape(-1, 3)
-    v = np.vstack([[0, 0, 1], ring, [0, 0, -1]]) * radius + np.asarray(center)
-    idx = 1 + np.arange(len(th) * n_lon).reshape(len(th), n_lon)
-    nxt = np.roll(np.arange(n_lon), -1)
-    f = [np.column_stack([np.zeros(n_lon, int), idx[0], idx[0, nxt]])]
-    a, b, a2, b2 = idx[:-1], idx[1:], idx[:-1][:, nxt], idx[1:][:, nxt]
-    f += [np.stack([a, b, b2], -1).reshape(-1, 3), np.stack([a, b2, a2], -1).reshape(-1, 3)]
-    south = len(v) - 1
-    f.append(np.column_stack([np.full(n_lon, south), idx[-1, nxt], idx[-1]]))
-    return TriangleMesh(v, np.concatenate(f))
-
-
 def random_mesh(seed=0) -> TriangleMesh:
     rng = np.random.default_rng(seed)
     v = rng.normal(size=(40, 3))
@@ -89,8 +55,8 @@ def test_mesh_validation_names_the_argument():
         PointCloud(np.zeros((3, 3)), np.zeros((2, 3)))
 
 
-def test_cube_measures():
-    m = cube(2.0)
+def test_cube_measures(box_mesh):
+    m = box_mesh(2.0)
     assert m.area() == pytest.approx(24.0)
     assert m.volume() == pytest.approx(8.0)
     assert m.is_closed()
@@ -102,17 +68,17 @@ def test_cube_measures():
     assert np.all(np.einsum("ij,ij->i", vn, m.vertices) > 0)
 
 
-def test_transform_mirror_keeps_outward_winding():
-    m = cube(1.0).transformed(np.diag([-1.0, 1.0, 1.0, 1.0]))
+def test_transform_mirror_keeps_outward_winding(box_mesh):
+    m = box_mesh(1.0).transformed(np.diag([-1.0, 1.0, 1.0, 1.0]))
     assert m.volume() == pytest.approx(1.0)
     r = np.eye(4)
     r[:3, 3] = [1, 2, 3]
-    lo, _ = cube(1.0).transformed(r).bounds()
+    lo, _ = box_mesh(1.0).transformed(r).bounds()
     np.testing.assert_allclose(lo, [0.5, 1.5, 2.5])
 
 
-def test_sphere_volume_converges():
-    m = uv_sphere(2.0, 48, 96)
+def test_sphere_volume_converges(sphere_mesh):
+    m = sphere_mesh(2.0, n_lat=48, n_lon=96)
     assert m.is_closed()
     assert m.volume() == pytest.approx(4 / 3 * np.pi * 8, rel=5e-3)
 
@@ -139,8 +105,8 @@ def test_round_trip_exact(tmp_path, ext, binary):
 
 
 @pytest.mark.parametrize("binary", [True, False])
-def test_stl_round_trip_welds_the_soup(tmp_path, binary):
-    m = uv_sphere(0.01, 8, 16)
+def test_stl_round_trip_welds_the_soup(tmp_path, binary, sphere_mesh):
+    m = sphere_mesh(0.01, n_lat=8, n_lon=16)
     p = tmp_path / "m.stl"
     write_mesh(p, m, binary=binary)
     r = read_mesh(p)
@@ -275,9 +241,9 @@ def test_point_cloud_round_trip(tmp_path, ext):
 # ----------------------------------------------------------------------------- components
 
 
-def test_components_largest_first_and_fragment_filter():
-    big = uv_sphere(1.0, 6, 8)
-    small = cube(0.1, (5, 0, 0))
+def test_components_largest_first_and_fragment_filter(box_mesh, sphere_mesh):
+    big = sphere_mesh(1.0, n_lat=6, n_lon=8)
+    small = box_mesh(0.1, (5, 0, 0))
     frag = TriangleMesh([[9, 9, 9], [9.1, 9, 9], [9, 9.1, 9]], [[0, 1, 2]])
     m = merge_meshes([frag, big, small])
     assert m.n_faces == frag.n_faces + big.n_faces + small.n_faces
@@ -292,8 +258,8 @@ def test_components_largest_first_and_fragment_filter():
 # ----------------------------------------------------------------------------- rays, closest
 
 
-def test_vertical_rays_on_a_cube_and_sphere():
-    rc = VerticalRayCaster(cube(2.0, (0, 0, 1)))
+def test_vertical_rays_on_a_cube_and_sphere(box_mesh, sphere_mesh):
+    rc = VerticalRayCaster(box_mesh(2.0, (0, 0, 1)))
     top, bot = rc.top_bottom(np.array([[0.3, -0.2], [0.99, 0.99], [1.5, 0.0]]))
     np.testing.assert_allclose(top[:2], 2.0)
     np.testing.assert_allclose(bot[:2], 0.0)
@@ -304,7 +270,7 @@ def test_vertical_rays_on_a_cube_and_sphere():
         True,
         False,
     ]
-    s = uv_sphere(1.0, 32, 64)
+    s = sphere_mesh(1.0, n_lat=32, n_lon=64)
     rng = np.random.default_rng(3)
     xy = rng.uniform(-0.9, 0.9, size=(500, 2))
     t, b = VerticalRayCaster(s).top_bottom(xy)

@@ -34,8 +34,11 @@ __all__ = [
     "Chain",
     "Joint",
     "arm_urdf_path",
+    "axis_angle_pose",
     "ik",
     "load_chain",
+    "pose_matrix",
+    "quat_matrix",
     "rcm_error",
     "tool_urdf",
     "tool_urdf_path",
@@ -267,6 +270,75 @@ def rpy_matrix(rpy) -> np.ndarray:
             [-sp, cp * sr, cp * cr],
         ]
     )
+
+
+def _finite_vector(value, name: str, n: int) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite ({n},) array, got {value!r}") from None
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be a finite ({n},) array, got {value!r}")
+    return v
+
+
+def quat_matrix(quat_xyzw) -> np.ndarray:
+    """(3, 3) rotation matrix of a unit quaternion in PyBullet's (x, y, z, w) order.
+
+    The quaternion is not renormalised (so the matrix is the plain expression in its components,
+    as ``pybullet.getMatrixFromQuaternion`` gives it); it must be a unit quaternion within 1e-6.
+    Raises ``ValueError`` naming ``quat_xyzw`` on a wrong shape, non-finite or non-unit input.
+    """
+    q = _finite_vector(quat_xyzw, "quat_xyzw", 4)
+    if abs(float(q @ q) - 1.0) > 2e-6:
+        raise ValueError(f"quat_xyzw must be a unit quaternion, got {quat_xyzw!r}")
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def pose_matrix(position, quat_xyzw) -> np.ndarray:
+    """(4, 4) homogeneous transform of a ``position`` (3,) and an xyzw unit quaternion (4,).
+
+    The pose form PyBullet reports (``getLinkState``, ``getJointInfo``, ``getDynamicsInfo``);
+    the rotation is :func:`quat_matrix`. Raises ``ValueError`` naming the bad argument.
+    """
+    p = _finite_vector(position, "position", 3)
+    t = np.eye(4)
+    t[:3, :3] = quat_matrix(quat_xyzw)
+    t[:3, 3] = p
+    return t
+
+
+def axis_angle_pose(axis, angle: float) -> np.ndarray:
+    """(4, 4) homogeneous rotation by ``angle`` (rad) about ``axis`` (normalised here), no offset.
+
+    Rodrigues' form ``I + sin(angle) K + (1 - cos(angle)) K^2`` with ``K`` the cross-product
+    matrix of the unit axis: a revolute joint turned by ``angle``, the way the PyBullet reference
+    kinematics (tests, ``tools/export_chain_fixture.py``) compose it. :class:`Chain` uses an
+    expanded form of the same rotation that agrees to rounding (~1e-16). Raises ``ValueError``
+    naming ``axis`` (wrong shape, non-finite or zero) or ``angle`` (not a finite number).
+    """
+    a = _finite_vector(axis, "axis", 3)
+    norm = np.linalg.norm(a)
+    if norm == 0.0:
+        raise ValueError(f"axis must be non-zero, got {axis!r}")
+    try:
+        theta = float(angle)
+    except (TypeError, ValueError):
+        raise ValueError(f"angle must be a finite number, got {angle!r}") from None
+    if not math.isfinite(theta):
+        raise ValueError(f"angle must be a finite number, got {angle!r}")
+    a = a / norm
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    t = np.eye(4)
+    t[:3, :3] = np.eye(3) + math.sin(theta) * k + (1 - math.cos(theta)) * k @ k
+    return t
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -126,6 +126,14 @@ def _check_size(size) -> tuple[float, float]:
     return sx, sy
 
 
+def _check_positive(value, name: str) -> float:
+    """``value`` as a float; ``ValueError`` naming ``name`` unless it is finite and > 0."""
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name}: must be > 0, got {value}")
+    return v
+
+
 def _grid_mesh(surface: Surface, resolution: float) -> TriangleMesh:
     if not (resolution > 0 and math.isfinite(resolution)):
         raise ValueError(f"resolution: must be > 0, got {resolution}")
@@ -169,6 +177,26 @@ class _Rect(Surface):
     def to_mesh(self, resolution: float = 0.5e-3) -> TriangleMesh:
         return _grid_mesh(self, resolution)
 
+    # The dataclasses are frozen: their __post_init__ normalise fields through object.__setattr__.
+    def _init_size(self) -> tuple[float, float]:
+        """Check ``size`` and store it as two floats."""
+        sx, sy = _check_size(self.size)
+        object.__setattr__(self, "size", (sx, sy))
+        return sx, sy
+
+    def _init_size_radius(self) -> tuple[float, float, float]:
+        """Check ``size`` and ``radius`` (finite, > 0) and store them as floats."""
+        sx, sy = self._init_size()
+        r = _check_positive(self.radius, "radius")
+        object.__setattr__(self, "radius", r)
+        return sx, sy, r
+
+    @staticmethod
+    def _check_below_radius(extent: float, what: str, r: float) -> None:
+        """The footprint must stay inside the curved surface's silhouette: ``extent < r``."""
+        if extent >= r:
+            raise ValueError(f"radius: the footprint's {what} must be below the radius {r}")
+
 
 @dataclass(frozen=True)
 class Plane(_Rect):
@@ -178,7 +206,7 @@ class Plane(_Rect):
     kind: str = field(default="plane", init=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "size", _check_size(self.size))
+        self._init_size()
 
     def height_normal(self, xy):
         a = _xy(xy)
@@ -229,20 +257,11 @@ class Cylinder(_Rect):
     kind: str = field(default="cylinder", init=False)
 
     def __post_init__(self) -> None:
-        sx, sy = _check_size(self.size)
-        object.__setattr__(self, "size", (sx, sy))
-        r = float(self.radius)
-        if not (math.isfinite(r) and r > 0):
-            raise ValueError(f"radius: must be > 0, got {self.radius}")
-        object.__setattr__(self, "radius", r)
+        sx, sy, r = self._init_size_radius()
         if self.axis not in ("x", "y"):
             raise ValueError(f"axis: must be 'x' or 'y', got {self.axis!r}")
-        across = sx if self.axis == "y" else sy
-        if across / 2 >= r:
-            raise ValueError(
-                f"radius: the footprint's half-width across the axis ({across / 2}) "
-                f"must be below the radius {r}"
-            )
+        half = (sx if self.axis == "y" else sy) / 2
+        self._check_below_radius(half, f"half-width across the axis ({half})", r)
 
     @property
     def _ui(self) -> int:
@@ -299,17 +318,9 @@ class SphereCap(_Rect):
     kind: str = field(default="sphere_cap", init=False)
 
     def __post_init__(self) -> None:
-        sx, sy = _check_size(self.size)
-        object.__setattr__(self, "size", (sx, sy))
-        r = float(self.radius)
-        if not (math.isfinite(r) and r > 0):
-            raise ValueError(f"radius: must be > 0, got {self.radius}")
-        object.__setattr__(self, "radius", r)
-        if math.hypot(sx / 2, sy / 2) >= r:
-            raise ValueError(
-                f"radius: the footprint's half-diagonal ({math.hypot(sx / 2, sy / 2):.6g}) "
-                f"must be below the radius {r}"
-            )
+        sx, sy, r = self._init_size_radius()
+        half = math.hypot(sx / 2, sy / 2)
+        self._check_below_radius(half, f"half-diagonal ({half:.6g})", r)
 
     def height_normal(self, xy):
         a = _xy(xy)
@@ -486,9 +497,7 @@ class MeshSurface(Surface):
 
         if not isinstance(self.mesh, TriangleMesh):
             raise ValueError(f"mesh: expected a TriangleMesh, got {type(self.mesh).__name__}")
-        res = float(self.resolution)
-        if not (math.isfinite(res) and res > 0):
-            raise ValueError(f"resolution: must be > 0, got {self.resolution}")
+        res = _check_positive(self.resolution, "resolution")
         object.__setattr__(self, "resolution", res)
         mesh = self.mesh.compacted()
         if mesh.n_faces == 0:

@@ -283,32 +283,13 @@ def _bump_mesh_mm(n=61) -> TriangleMesh:
 Y_UP = [[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]]
 
 
-def _sphere_mm(r, c, n_lat=16, n_lon=32) -> TriangleMesh:
-    th = np.linspace(0, np.pi, n_lat + 1)[1:-1]
-    ph = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
-    ring = np.stack(
-        [
-            np.outer(np.sin(th), np.cos(ph)),
-            np.outer(np.sin(th), np.sin(ph)),
-            np.outer(np.cos(th), np.ones_like(ph)),
-        ],
-        -1,
-    ).reshape(-1, 3)
-    v = np.vstack([[0, 0, 1], ring, [0, 0, -1]]) * r + np.asarray(c)
-    idx = 1 + np.arange(len(th) * n_lon).reshape(len(th), n_lon)
-    nxt = np.roll(np.arange(n_lon), -1)
-    f = [np.column_stack([np.zeros(n_lon, int), idx[0], idx[0, nxt]])]
-    a, b, a2, b2 = idx[:-1], idx[1:], idx[:-1][:, nxt], idx[1:][:, nxt]
-    f += [np.stack([a, b, b2], -1).reshape(-1, 3), np.stack([a, b2, a2], -1).reshape(-1, 3)]
-    f.append(np.column_stack([np.full(n_lon, len(v) - 1), idx[-1, nxt], idx[-1]]))
-    return TriangleMesh(v, np.concatenate(f))
-
-
-def test_mesh_surface_and_tumour_share_file_coordinates(tmp_path):
+def test_mesh_surface_and_tumour_share_file_coordinates(tmp_path, sphere_mesh):
     (tmp_path / "meshes").mkdir()
     write_mesh(tmp_path / "meshes" / "dome.ply", _bump_mesh_mm())
     # A 4 mm sphere centred at file y = 39 mm, under the dome (apex at file y = 43 mm).
-    write_mesh(tmp_path / "meshes" / "lump.stl", _sphere_mm(2.0, [3.0, 39.0, 102.0]))
+    write_mesh(
+        tmp_path / "meshes" / "lump.stl", sphere_mesh(2.0, [3.0, 39.0, 102.0], n_lat=16, n_lon=32)
+    )
     d = {
         "name": "dome",
         "surface": {
@@ -385,11 +366,11 @@ def test_kidney_shared_example():
         assert p.modulus_at(c[None])[0] == 60e3
 
 
-def test_mesh_tumour_components():
+def test_mesh_tumour_components(sphere_mesh):
     from rmis.geometry import merge_meshes
 
-    a = _sphere_mm(0.003, [-0.008, 0.0, -0.006])
-    b = _sphere_mm(0.002, [0.008, 0.004, -0.005])
+    a = sphere_mesh(0.003, [-0.008, 0.0, -0.006], n_lat=16, n_lon=32)
+    b = sphere_mesh(0.002, [0.008, 0.004, -0.005], n_lat=16, n_lon=32)
     frag = TriangleMesh([[0, 0, -0.01], [1e-4, 0, -0.01], [0, 1e-4, -0.01]], [[0, 1, 2]])
     both = merge_meshes([frag, a, b])
     d = spec()

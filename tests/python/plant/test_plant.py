@@ -9,22 +9,11 @@ import pytest
 
 from rmis.plant.contact import ContactParams
 from rmis.plant.plant import Plant, PlantConfig, PlantState
-from rmis.plant.robot import SENSOR_OFFSET, rcm_error
+from rmis.plant.robot import SENSOR_OFFSET, quat_matrix, rcm_error
 from rmis.plant.sensor import SensorSpec
 
 R = 1e-3  # ball radius
 NO_TABLE = ContactParams(inclusions=False)  # homogeneous tissue: no per-phantom table to build
-
-
-def _rot(quat) -> np.ndarray:
-    x, y, z, w = quat
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _go(plant: Plant, target, duration: float = 0.3, hold: float = 0.2) -> list[PlantState]:
@@ -74,7 +63,7 @@ def test_home_pose_is_vertical_through_the_trocar_above_the_surface(plant):
     s = plant.reset()
     assert np.allclose(plant.trocar, [0.0, 0.0, 0.10], atol=1e-12)
     assert np.allclose(s.tip_position, [0.0, 0.0, R + plant.config.home_clearance], atol=1e-6)
-    assert np.allclose(_rot(s.tip_orientation)[:, 2], [0.0, 0.0, -1.0], atol=1e-6)
+    assert np.allclose(quat_matrix(s.tip_orientation)[:, 2], [0.0, 0.0, -1.0], atol=1e-6)
     assert s.rcm_error < 1e-6 and not s.in_contact
     assert np.all(s.true_force == 0.0)
 
@@ -109,7 +98,7 @@ def test_ik_puts_the_tip_at_a_point_through_the_trocar(plant):
     s = _go(plant, target)[-1]
     assert np.linalg.norm(s.tip_position - target) < 2e-5
     assert s.rcm_error < 2e-5
-    shaft = _rot(s.tip_orientation)[:, 2]
+    shaft = quat_matrix(s.tip_orientation)[:, 2]
     assert np.allclose(
         shaft, (target - plant.trocar) / np.linalg.norm(target - plant.trocar), atol=1e-4
     )
@@ -131,7 +120,7 @@ def test_contact_force_is_the_model_force_seen_through_the_sensor():
         true_fz = np.array([s.true_force[2] for s in states])
         assert np.allclose(true_fz, model, rtol=1e-2)
         # The measured wrench, turned back into the phantom frame, averages to the true force.
-        measured = np.array([_rot(s.tip_orientation) @ s.wrench[:3] for s in states])
+        measured = np.array([quat_matrix(s.tip_orientation) @ s.wrench[:3] for s in states])
         noise = 3 * 0.003 / math.sqrt(len(states))
         assert abs(measured[:, 2].mean() - true_fz.mean()) < noise
         assert np.abs(measured[:, :2].mean(axis=0)).max() < noise + 0.01 * true_fz.mean()
@@ -153,7 +142,7 @@ def test_tilted_wrench_is_the_force_and_its_moment_in_the_sensor_frame(plant):
     plant.reset()
     s = _go(plant, [0.018, 0.0, R - 1.0e-3])[-1]
     assert s.in_contact
-    rot = _rot(s.tip_orientation)  # phantom frame == world orientation here (no yaw)
+    rot = quat_matrix(s.tip_orientation)  # phantom frame == world orientation here (no yaw)
     f_sensor = rot.T @ s.true_force
     assert np.allclose(s.true_wrench[:3], f_sensor, atol=1e-12)
     assert f_sensor[0] != 0.0  # tilted by ~10 deg: a lateral component in the sensor frame
@@ -236,7 +225,7 @@ def test_phantom_pose_and_frames():
         assert np.linalg.norm(s.tip_position - target) < 2e-5
         # Orientation in the phantom frame: the shaft points from the trocar to the tip.
         d = target - p.trocar
-        assert np.allclose(_rot(s.tip_orientation)[:, 2], d / np.linalg.norm(d), atol=1e-4)
+        assert np.allclose(quat_matrix(s.tip_orientation)[:, 2], d / np.linalg.norm(d), atol=1e-4)
         assert np.allclose(p.to_phantom(p.to_world(target)), target, atol=1e-15)
         assert np.allclose(p.to_world([0, 0, 0]), [-0.45, -0.20, 0.03])
 

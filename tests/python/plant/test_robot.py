@@ -17,8 +17,11 @@ from rmis.plant.robot import (
     SENSOR_OFFSET,
     Chain,
     arm_urdf_path,
+    axis_angle_pose,
     ik,
     load_chain,
+    pose_matrix,
+    quat_matrix,
     rcm_error,
     tool_urdf,
     tool_urdf_path,
@@ -48,32 +51,6 @@ def dh_fk(q) -> np.ndarray:
     return t
 
 
-def _quat_matrix(q) -> np.ndarray:
-    x, y, z, w = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _pose(pos, orn) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3] = _quat_matrix(orn)
-    t[:3, 3] = pos
-    return t
-
-
-def _rot(axis, angle) -> np.ndarray:
-    axis = np.asarray(axis, dtype=float)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    t = np.eye(4)
-    t[:3, :3] = np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
-    return t
-
-
 @pytest.fixture(scope="module")
 def bullet():
     client = BulletClient(connection_mode=pybullet.DIRECT)
@@ -99,13 +76,67 @@ def _bullet_model_fk(client, body, q) -> dict[str, np.ndarray]:
         parent = info[16]
         dyn = client.getDynamicsInfo(body, parent)
         o = info[15]
-        t = frames[parent] @ _pose(dyn[3], dyn[4]) @ _pose(info[14], (-o[0], -o[1], -o[2], o[3]))
+        t = (
+            frames[parent]
+            @ pose_matrix(dyn[3], dyn[4])
+            @ pose_matrix(info[14], (-o[0], -o[1], -o[2], o[3]))
+        )
         if info[2] == pybullet.JOINT_REVOLUTE:
-            t = t @ _rot(info[13], q[k])
+            t = t @ axis_angle_pose(info[13], q[k])
             k += 1
         frames[j] = t
         names[info[12].decode()] = t
     return names
+
+
+def test_pose_matrix_matches_pybullet_and_identity():
+    assert np.array_equal(pose_matrix([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]), np.eye(4))
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        p = rng.uniform(-1.0, 1.0, 3)
+        t = pose_matrix(p, q)
+        want = np.array(pybullet.getMatrixFromQuaternion(q.tolist())).reshape(3, 3)
+        assert np.allclose(t[:3, :3], want, atol=1e-15, rtol=0)
+        assert np.array_equal(quat_matrix(q), t[:3, :3])
+        assert np.array_equal(t[:3, 3], p) and np.array_equal(t[3], [0.0, 0.0, 0.0, 1.0])
+        assert np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-15)
+
+
+def test_axis_angle_pose_turns_about_the_normalised_axis():
+    assert np.allclose(
+        axis_angle_pose([0, 0, 2.0], math.pi / 2)[:3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    )
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        axis, angle = rng.normal(size=3), rng.uniform(-math.pi, math.pi)
+        t = axis_angle_pose(axis, angle)
+        # Against the rotation of the axis-angle quaternion (sin(a/2) axis, cos(a/2)).
+        half = 0.5 * angle
+        quat = [*(math.sin(half) * axis / np.linalg.norm(axis)), math.cos(half)]
+        want = np.array(pybullet.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        assert np.allclose(t[:3, :3], want, atol=1e-14, rtol=0)
+        assert np.array_equal(t[:3, 3], np.zeros(3))
+
+
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda: pose_matrix([0.0, 0.0], [0.0, 0.0, 0.0, 1.0]), "position"),
+        (lambda: pose_matrix([0.0, np.nan, 0.0], [0.0, 0.0, 0.0, 1.0]), "position"),
+        (lambda: pose_matrix([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]), "quat_xyzw"),
+        (lambda: pose_matrix([0.0, 0.0, 0.0], [0.0, 0.0, np.inf, 1.0]), "quat_xyzw"),
+        (lambda: pose_matrix([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 2.0]), "quat_xyzw"),
+        (lambda: quat_matrix("wxyz"), "quat_xyzw"),
+        (lambda: axis_angle_pose([0.0, 0.0, 0.0], 1.0), "axis"),
+        (lambda: axis_angle_pose([0.0, 1.0], 1.0), "axis"),
+        (lambda: axis_angle_pose([0.0, 0.0, 1.0], np.nan), "angle"),
+    ],
+)
+def test_pose_helpers_name_the_bad_argument(call, name):
+    with pytest.raises(ValueError, match=name):
+        call()
 
 
 def test_pybullet_model_of_the_urdf_matches_published_dh(bullet):
@@ -202,7 +233,7 @@ def test_tool_length_moves_pybullet_tip(bullet):
         n = bullet.getNumJoints(body)
         assert bullet.getJointInfo(body, n - 1)[12] == b"tip"
         state = bullet.getLinkState(body, n - 1, computeForwardKinematics=1)
-        tips[length] = (np.array(state[4]), _quat_matrix(state[5])[:, 2])
+        tips[length] = (np.array(state[4]), quat_matrix(state[5])[:, 2])
         assert bullet.getVisualShapeData(body)[-1][3][0] == pytest.approx(BALL_RADIUS)
     (p1, z1), (p2, _) = tips[0.25], tips[0.35]
     assert np.allclose(p2 - p1, 0.10 * z1, atol=1e-6)

@@ -226,14 +226,9 @@ def test_mesh_recentring_and_transform():
     np.testing.assert_allclose(offset, [-3.0, 2.0, -5.0], atol=1e-9)
 
 
-def test_closed_mesh_top_only():
+def test_closed_mesh_top_only(box_mesh):
     sx, sy, sz = 0.04, 0.02, 0.01
-    v = np.array(
-        [[x, y, z] for x in (-sx / 2, sx / 2) for y in (-sy / 2, sy / 2) for z in (-sz, 0.0)]
-    )
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    f = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
-    ms = MeshSurface(TriangleMesh(v, np.array(f)))
+    ms = MeshSurface(box_mesh((sx, sy, sz), (0.0, 0.0, -sz / 2)))  # top face at z = 0
     assert ms.top_mesh.n_faces == 2 and np.all(ms.top_mesh.vertices[:, 2] == 0)
     assert ms.signed_distance(np.array([[0.0, 0.0, -0.009]]))[0] == pytest.approx(-0.009)
 

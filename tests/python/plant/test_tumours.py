@@ -13,27 +13,6 @@ from rmis.plant.materials import Material
 from rmis.plant.tumours import Disc, Ellipsoid, ExtrudedPolygon, MeshTumour
 
 
-def sphere_mesh(radius, center, n_lat=32, n_lon=64) -> TriangleMesh:
-    th = np.linspace(0, np.pi, n_lat + 1)[1:-1]
-    ph = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
-    ring = np.stack(
-        [
-            np.outer(np.sin(th), np.cos(ph)),
-            np.outer(np.sin(th), np.sin(ph)),
-            np.outer(np.cos(th), np.ones_like(ph)),
-        ],
-        axis=-1,
-    ).reshape(-1, 3)
-    v = np.vstack([[0, 0, 1], ring, [0, 0, -1]]) * radius + np.asarray(center)
-    idx = 1 + np.arange(len(th) * n_lon).reshape(len(th), n_lon)
-    nxt = np.roll(np.arange(n_lon), -1)
-    f = [np.column_stack([np.zeros(n_lon, int), idx[0], idx[0, nxt]])]
-    a, b, a2, b2 = idx[:-1], idx[1:], idx[:-1][:, nxt], idx[1:][:, nxt]
-    f += [np.stack([a, b, b2], -1).reshape(-1, 3), np.stack([a, b2, a2], -1).reshape(-1, 3)]
-    f.append(np.column_stack([np.full(n_lon, len(v) - 1), idx[-1, nxt], idx[-1]]))
-    return TriangleMesh(v, np.concatenate(f))
-
-
 def test_ellipsoid_outline_contains_column():
     e = Ellipsoid((0.002, -0.001, -0.006), (0.008, 0.005, 0.003), 60e3, angle=0.5)
     poly = e.outline()
@@ -105,10 +84,10 @@ def test_material_is_carried():
         Disc((0, 0), 0.004, 0, 0.003, 10e3, "soft")
 
 
-def test_mesh_tumour_matches_its_sphere():
+def test_mesh_tumour_matches_its_sphere(sphere_mesh):
     c = np.array([0.001, -0.002, -0.008])
     r = 0.004
-    t = MeshTumour(sphere_mesh(r, c), 60e3)
+    t = MeshTumour(sphere_mesh(r, c, n_lat=32, n_lon=64), 60e3)
     assert t.outline().area == pytest.approx(math.pi * r * r, rel=5e-3)
     assert t.outline().exterior.is_ccw
     rng = np.random.default_rng(1)
@@ -122,9 +101,9 @@ def test_mesh_tumour_matches_its_sphere():
     assert top[0] == pytest.approx(c[2] + r, rel=1e-9) and bot[0] == pytest.approx(c[2] - r)
 
 
-def test_mesh_tumour_must_be_closed_but_may_repeat_faces():
+def test_mesh_tumour_must_be_closed_but_may_repeat_faces(sphere_mesh):
     c = np.array([0.0, 0.0, -0.01])
-    full = sphere_mesh(0.004, c, 8, 16)
+    full = sphere_mesh(0.004, c, n_lat=8, n_lon=16)
     with pytest.raises(ValueError, match="not closed"):
         MeshTumour(full.submesh(np.arange(full.n_faces) >= 3), 60e3)
     # Doubled faces (edges used 4 times) still bound a solid; their crossings count once.
