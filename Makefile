@@ -5,13 +5,13 @@ CTEST_BUILD := build/ctest
 JOBS    ?= $(shell nproc)
 OUT     ?= out/demo
 
-.PHONY: setup demo test test-cpp test-python lint bench clean
+.PHONY: setup demo test test-cpp test-python lint bench table1 clean
 
 setup:
 	@bash tools/setup.sh
 
 demo: setup
-	$(VENV)/bin/rmis demo --out $(OUT)
+	$(VENV)/bin/rmis localize kidney --paths 16 --out $(OUT)
 
 test: setup test-cpp test-python lint
 
@@ -31,6 +31,9 @@ lint:
 bench: setup
 	$(PY) -m pip -q --disable-pip-version-check install -e ".[bench]" --no-build-isolation
 	$(PY) tools/bench/run_all.py
+
+table1: setup
+	$(VENV)/bin/rmis table1 --seeds 3 --out out/table1
 
 clean:
 	rm -rf build $(OUT)

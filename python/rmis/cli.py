@@ -4,8 +4,39 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import contextmanager
 
 from rmis import __version__
+
+
+@contextmanager
+def _progress(enabled: bool, overall: str | None = None):
+    """A rich progress display on stderr (stdout stays clean for ``--json``), fed by the
+    library's ``progress(stage, fraction)`` callbacks. Each stage gets its own bar; with
+    ``overall``, that stage is one bar and every other stage shares a second one, so a long
+    series of runs (``table1``) shows two lines rather than one per stage of every run."""
+    if not enabled:
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
+
+    columns = (
+        TextColumn("{task.description:<40}"),
+        BarColumn(),
+        TaskProgressColumn(),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=Console(stderr=True)) as bar:
+        tasks: dict[str, int] = {}
+
+        def update(stage: str, fraction: float) -> None:
+            key = stage if overall is None or stage == overall else "_stage"
+            if key not in tasks:
+                tasks[key] = bar.add_task(stage, total=1.0)
+            bar.update(tasks[key], completed=fraction, description=stage)
+
+        yield update
 
 
 def _demo(args) -> int:
@@ -42,13 +73,94 @@ def _teleop(args) -> int:
     return 0
 
 
+def _options(pairs: list[str]) -> dict:
+    """``--set KEY=VALUE`` pairs as keyword options; values are read as YAML scalars (``2e-3``,
+    ``true``, ``null``, ``mls``), so they type themselves as a spec file's would."""
+    from rmis.plant.phantom import parse_yaml
+
+    options = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set: expected KEY=VALUE, got {pair!r}")
+        try:
+            options[key.strip().replace("-", "_")] = parse_yaml(value)
+        except Exception as exc:  # yaml.YAMLError, without importing yaml here
+            raise ValueError(f"--set: {key}: cannot read {value!r} ({exc})") from None
+    return options
+
+
+def _print_localize(r) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    def cell(v, digits):
+        return "—" if v is None or v != v else f"{v:.{digits}f}"
+
+    names = ("sensitivity", "specificity", "IoU", "error (mm²)", "error (%)", "Hausdorff (mm)")
+    digits = (3, 3, 3, 1, 1, 2)
+    from rmis.metrics import RESULT_KEYS
+
+    t = Table(title=f"{r.phantom}, {r.paths} paths per tumour")
+    t.add_column("metric")
+    t.add_column("all", justify="right")
+    for i in range(len(r.tumours)):
+        t.add_column(f"tumour {i}", justify="right")
+    columns = [r.metrics.to_dict()] + [
+        {} if tm.metrics is None else tm.metrics.to_dict() for tm in r.tumours
+    ]
+    for key, name, d in zip(RESULT_KEYS, names, digits, strict=True):
+        t.add_row(name, *(cell(c.get(key), d) for c in columns))
+    t.add_row("edges", "", *(f"{tm.edges_accepted}/{tm.edges_total}" for tm in r.tumours))
+    out = Console()
+    out.print(t)
+    if r.reason:
+        out.print(f"no tumour: {r.reason}")
+    out.print(
+        f"robot time {r.robot_time_s:.0f} s, swept {r.palpation_path_length_m:.2f} m, "
+        f"wall {r.wall_time_s:.0f} s, surface {r.surface}"
+    )
+    for path in r.files.values():
+        out.print(str(path))
+
+
 def _localize(args) -> int:
     from rmis.pipeline import localize
 
-    r = localize(
-        args.phantom, n_paths=args.paths, seed=args.seed, surface=args.surface, out_dir=args.out
-    )
-    print(r.to_json())
+    with _progress(not args.no_progress) as progress:
+        r = localize(
+            args.phantom,
+            n_paths=args.paths,
+            seed=args.seed,
+            surface=args.surface,
+            out_dir=args.out,
+            progress=progress,
+            **_options(args.set),
+        )
+    if args.json:
+        print(r.to_json())
+    else:
+        _print_localize(r)
+    return 0
+
+
+def _table1(args) -> int:
+    from rmis.pipeline import table1
+
+    with _progress(not args.no_progress, overall="table1") as progress:
+        r = table1(
+            seeds=args.seeds,
+            out_dir=args.out,
+            paths=args.paths,
+            phantoms=args.phantoms,
+            progress=progress,
+            **{"figures": args.figures, **_options(args.set)},
+        )
+    print(r.to_markdown())
+    for path in (r.csv_path, r.markdown_path):
+        if path is not None:
+            print(path)
+    print(f"{len(r.runs)} runs, {r.wall_time_s:.0f} s")
     return 0
 
 
@@ -85,8 +197,41 @@ def build_parser() -> argparse.ArgumentParser:
     loc.add_argument("--seed", type=int, default=0)
     loc.add_argument("--surface", default="ground-truth", choices=["ground-truth", "reconstructed"])
     loc.add_argument("--out", default="out/localize", help="writes result.json and figures here")
-    loc.add_argument("--json", action="store_true", help="print result.json (the default output)")
+    loc.add_argument("--json", action="store_true", help="print result.json instead of a table")
+    loc.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any localize option, e.g. --set depth=2e-3 (SI units; docs/localize.md lists them)",
+    )
+    loc.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     loc.set_defaults(func=_localize)
+
+    tab = sub.add_parser(
+        "table1", help="the seed paper's Table I: built-in phantoms x path counts x seeds"
+    )
+    tab.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 (default: 3)")
+    tab.add_argument("--out", default="out/table1", help="table1.csv, table1.md, runs' results")
+    tab.add_argument(
+        "--paths", type=int, nargs="+", default=[8, 16], help="path counts (default: 8 16)"
+    )
+    tab.add_argument(
+        "--phantoms",
+        nargs="+",
+        default=["planar", "curved", "kidney"],
+        help="built-in names or spec files (default: planar curved kidney)",
+    )
+    tab.add_argument("--figures", action="store_true", help="also write every run's figures")
+    tab.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any localize option, e.g. --set depth=2e-3 (SI units; docs/localize.md lists them)",
+    )
+    tab.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    tab.set_defaults(func=_table1)
     return p
 
 

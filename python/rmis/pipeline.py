@@ -59,12 +59,14 @@ class LocalizeOptions:
     sweep direction. Execution: ``speed`` along raster paths, ``edge_speed`` along edge scans
     (``None``: ``speed``), ``travel_speed`` of the moves, ``bin_length`` of path averaged into
     one sample, ``dwell`` at each path's start, ``stiffness`` of the controller's admittance.
-    Force map: ``map_method``, ``map_resolution``, ``mls_radius`` (``None``: 2 × spacing),
-    ``max_gap`` (``None``: 0.625 × spacing). FM-2: ``rule``, ``k``, ``range_fraction``,
-    ``outline_level``, ``min_area``. TL-1: ``inner``, ``outer``, ``direction``. TL-2:
-    ``edge_method``, ``edge_fraction``, ``min_snr``, ``max_sigma``, ``outline_method``,
-    ``min_edges``, ``confirm`` (drop detections with fewer than ``min_edges`` accepted edges).
-    Output: ``figures``.
+    Force map: ``map_method``, ``map_resolution``, ``mls_radius`` and ``max_gap`` (``None``:
+    ``build_force_map``'s defaults, 4 mm and 1.25 mm on a 2 mm raster). FM-2: ``rule``,
+    ``k``, ``range_fraction``, ``outline_level``, ``min_area``. TL-1: ``inner``, ``outer``,
+    ``direction``. TL-2: ``edge_method``, ``edge_fraction``, ``min_snr``, ``max_sigma``,
+    ``outline_method``, ``min_edges``, ``confirm`` (drop detections with fewer than
+    ``min_edges`` accepted edges).
+    ``locate_at``: map samples and place edges at the probe point (``"probe"``) or at the
+    surface point above it (``"surface"``). Output: ``figures``.
     """
 
     # FM-1
@@ -103,11 +105,18 @@ class LocalizeOptions:
     outline_method: str = "polar"
     min_edges: int = 4
     confirm: bool = True
+    # where a sample or an edge is placed in the top view
+    locate_at: str = "probe"
     # output
     figures: bool = True
 
     def __post_init__(self):
-        from rmis.palpation import EDGE_METHODS, INTERPOLATION_METHODS, OUTLINE_METHODS
+        from rmis.palpation import (
+            EDGE_LOCATIONS,
+            EDGE_METHODS,
+            INTERPOLATION_METHODS,
+            OUTLINE_METHODS,
+        )
         from rmis.palpation.paths import EDGE_SCAN_DIRECTIONS
         from rmis.palpation.tumours import DETECTION_RULES
 
@@ -144,6 +153,7 @@ class LocalizeOptions:
         choice(self.direction, "direction", EDGE_SCAN_DIRECTIONS)
         choice(self.edge_method, "edge_method", EDGE_METHODS)
         choice(self.outline_method, "outline_method", OUTLINE_METHODS)
+        choice(self.locate_at, "locate_at", EDGE_LOCATIONS)
         for name in ("figures", "confirm"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}: must be True or False, got {getattr(self, name)!r}")
@@ -328,12 +338,12 @@ def _acquire(phantom, surface, seed: int, opts: LocalizeOptions, progress) -> _A
         s["positions"],
         s["force"],
         normals=s["normals"],
-        depth=opts.depth,
+        depth=opts.depth if opts.locate_at == "surface" else 0.0,
         footprint=surface.footprint,
         resolution=opts.map_resolution,
         method=opts.map_method,
-        radius=opts.mls_radius if opts.mls_radius is not None else 2.0 * opts.spacing,
-        max_gap=opts.max_gap if opts.max_gap is not None else 0.625 * opts.spacing,
+        radius=opts.mls_radius,
+        max_gap=opts.max_gap,
         wrench=s["wrench"],
     )
     _report(progress, "force map", 1.0)
@@ -392,7 +402,7 @@ def _edge_stage(phantom, surface, acq, n_paths: int, seed: int, opts, progress):
     kw = dict(min_snr=opts.min_snr, max_sigma=opts.max_sigma)
     if opts.edge_method == "sigmoid":
         kw["edge_fraction"] = opts.edge_fraction
-    edges = locate_edges(plan.paths, profiles, opts.edge_method, **kw)
+    edges = locate_edges(plan.paths, profiles, opts.edge_method, at=opts.locate_at, **kw)
     edges = tuple(
         _check_edge(e, tumours[p.tumour].sign) for e, p in zip(edges, plan.paths, strict=True)
     )

@@ -21,3 +21,74 @@ def test_unknown_command_exits_with_usage_error():
     with pytest.raises(SystemExit) as exc:
         main(["no-such-command"])
     assert exc.value.code == 2
+
+
+# The pipeline's small fast phantom (tests/python/test_pipeline.py), as a user's spec file.
+TINY_YAML = """
+name: tiny-disc
+surface: {kind: plane, size: [0.022, 0.022], thickness: 0.015}
+material: {youngs_modulus: 30.0e3, poisson_ratio: 0.49, friction: 0.3}
+tumours:
+  - {shape: disc, center: [0.001, -0.0005], radius: 0.0035, depth: 0.002, height: 0.003,
+     youngs_modulus: 60.0e3}
+"""
+FAST = ["--set", "speed=4e-3", "--set", "travel_speed=20e-3", "--set", "dwell=2"]
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY_YAML)
+    return path
+
+
+def test_localize_json_is_result_json_and_progress_goes_to_stderr(tiny, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["localize", str(tiny), "--paths", "6", "--out", str(out), "--json", *FAST]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    printed = json.loads(captured.out)  # stdout is the JSON alone
+    assert printed == json.loads((out / "result.json").read_text())
+    assert printed["phantom"] == "tiny-disc" and printed["paths"] == 6
+    assert printed["surface"] == "ground-truth" and len(printed["tumours"]) == 1
+    assert printed["metrics"]["iou"] > 0.9
+    assert "raster sweep" in captured.err and "edge-scan sweep" in captured.err
+
+
+def test_localize_prints_a_table_of_metrics_and_the_files(tiny, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["localize", str(tiny), "--paths", "4", "--out", str(out), "--no-progress", *FAST]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert "IoU" in captured.out and "/4" in captured.out  # edges accepted / scanned
+    assert str(out / "result.json") in captured.out and str(out / "outline.png") in captured.out
+    assert captured.err == ""
+
+
+def test_table1_writes_markdown_and_csv(tiny, tmp_path, capsys):
+    out = tmp_path / "t1"
+    argv = ["table1", "--phantoms", str(tiny), "--seeds", "1", "--paths", "4", "--out", str(out)]
+    assert main([*argv, "--no-progress", *FAST]) == 0
+    printed = capsys.readouterr().out
+    assert "| tiny-disc | 4 | 1 |" in printed
+    assert (out / "table1.md").read_text() in printed
+    assert (out / "table1.csv").exists() and (
+        out / "tiny-disc-4paths-seed0" / "result.json"
+    ).exists()
+    assert not (out / "tiny-disc-4paths-seed0" / "outline.png").exists()  # figures only on request
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["localize", "planar", "--set", "bogus=1"], "bogus: unknown option"),
+        (["localize", "planar", "--set", "depth"], "--set: expected KEY=VALUE"),
+        (["localize", "planar", "--set", "depth=-1"], "depth"),
+        (["localize", "no-such-phantom"], "no-such-phantom"),
+        (["table1", "--seeds", "0"], "seeds"),
+    ],
+)
+def test_bad_input_is_a_one_line_error(argv, message, capsys):
+    assert main([*argv, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rmis: error: ") and message in err

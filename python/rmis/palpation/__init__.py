@@ -1,7 +1,15 @@
 """Sweeping palpation: force maps (FM), tumour centroids, and edge localisation (TL)."""
 
 from .centroids import MEAN_SHIFT_KERNELS, MeanShiftResult, bin_seeds, mean_shift
-from .edges import EDGE_METHODS, EdgeFit, EdgePoint, detect_edge, locate_edges, logistic4
+from .edges import (
+    EDGE_LOCATIONS,
+    EDGE_METHODS,
+    EdgeFit,
+    EdgePoint,
+    detect_edge,
+    locate_edges,
+    logistic4,
+)
 from .fm import ForceMap, build_force_map
 from .forcemap import INTERPOLATION_METHODS, default_mls_radius, interpolate_force_map
 from .outline import OUTLINE_METHODS, SplineOutline, spline_outline
@@ -18,6 +26,7 @@ from .paths import (
 from .tumours import DroppedCluster, TumourEstimate, TumourSearch, default_bandwidth, find_tumours
 
 __all__ = [
+    "EDGE_LOCATIONS",
     "EDGE_METHODS",
     "INTERPOLATION_METHODS",
     "MEAN_SHIFT_KERNELS",

@@ -45,9 +45,20 @@ from scipy.optimize import least_squares
 
 from ._checks import choice, finite_array, frozen, non_negative, number, positive
 
-__all__ = ["EDGE_METHODS", "EdgeFit", "EdgePoint", "detect_edge", "locate_edges", "logistic4"]
+__all__ = [
+    "EDGE_LOCATIONS",
+    "EDGE_METHODS",
+    "EdgeFit",
+    "EdgePoint",
+    "detect_edge",
+    "locate_edges",
+    "logistic4",
+]
 
 EDGE_METHODS = ("sigmoid", "laplacian", "canny")
+#: Where an edge is placed, for :func:`locate_edges`: at the probe point (the ball's lowest
+#: point, where the tissue is pressed and the tumour felt) or at the surface point above it.
+EDGE_LOCATIONS = ("probe", "surface")
 ROBUST_LOSSES = ("soft_l1", "huber", "cauchy", "arctan", "linear")
 _MAD_TO_SIGMA = 1.4826
 _HYSTERESIS_LOW = 0.4
@@ -100,8 +111,10 @@ class EdgeFit:
 class EdgePoint:
     """An edge point on a path: where the tumour's outline crosses it.
 
-    ``position`` is the surface point (3,) (m) at the edge, ``path_index`` the path's index in
-    its plan, ``length`` the path coordinate, ``sigma`` its uncertainty (m), ``fit`` the detail.
+    ``position`` (3,) (m) is the point the edge is placed at (``locate_edges``' ``at``: the
+    probe point at the edge, by default, or the surface point above it), ``path_index`` the
+    path's index in its plan, ``length`` the path coordinate, ``sigma`` its uncertainty (m),
+    ``fit`` the detail.
     """
 
     position: np.ndarray
@@ -434,16 +447,23 @@ def detect_edge(
     return _smoothed(method, L, F, noise, smoothing=smoothing, min_snr=min_snr, max_sigma=max_sigma)
 
 
-def locate_edges(paths, profiles, method: str = "sigmoid", **options) -> tuple[EdgePoint, ...]:
+def locate_edges(
+    paths, profiles, method: str = "sigmoid", at: str = "probe", **options
+) -> tuple[EdgePoint, ...]:
     """Edge points of edge-scan paths.
 
     ``paths``: :class:`rmis.palpation.paths.SweepPath` objects (or anything with ``index``,
-    ``origin``, ``axis``, ``surface_points`` and ``coordinate``); ``profiles``: one
-    ``(lengths, force)`` pair per path, lengths in the path's coordinate (see
-    ``SweepPath.coordinate_of``). ``options`` go to :func:`detect_edge`. Every path gives an
-    :class:`EdgePoint`, rejected ones included (their reason says why): the caller keeps
-    ``[e for e in edges if e.accepted]``.
+    ``points``, ``surface_points`` and ``coordinate``); ``profiles``: one ``(lengths, force)``
+    pair per path, lengths in the path's coordinate (see ``SweepPath.coordinate_of``).
+    ``at``: ``"probe"`` places each edge at the path's probe point (the ball's lowest point,
+    ``depth`` under the surface along the normal) whose coordinate is the edge's; ``"surface"``
+    at the surface point above it. Both are the same in the top view of a level surface; on a
+    slope the probe presses the tissue ``depth`` × sin(slope) uphill of the surface point (0.8
+    mm at 15° and 3 mm), and that is where it feels a tumour's wall. ``options`` go to
+    :func:`detect_edge`. Every path gives an :class:`EdgePoint`, rejected ones included (their
+    reason says why): the caller keeps ``[e for e in edges if e.accepted]``.
     """
+    at = choice(at, "at", EDGE_LOCATIONS)
     paths = list(paths)
     profiles = list(profiles)
     if len(paths) != len(profiles):
@@ -458,12 +478,13 @@ def locate_edges(paths, profiles, method: str = "sigmoid", **options) -> tuple[E
             raise ValueError("profiles: each must be a (lengths, force) pair") from None
         fit = detect_edge(lengths, force, method, **options)
         if math.isfinite(fit.length):
-            xy = path.origin + fit.length * path.axis
+            # The path coordinate measures the surface points' top view, so the point at a
+            # coordinate is interpolated between the path's own points.
             sp = path.surface_points
             coord = path.coordinate(sp[:, :2])
             o = np.argsort(coord)
-            z = float(np.interp(fit.length, coord[o], sp[o, 2]))
-            pos = np.array([xy[0], xy[1], z])
+            pts = path.points if at == "probe" else sp
+            pos = np.array([np.interp(fit.length, coord[o], pts[o, i]) for i in range(3)])
         else:
             pos = np.full(3, np.nan)
         out.append(

@@ -1,9 +1,9 @@
 """The force map (FM-1's product): executed sweep samples interpolated onto a regular grid.
 
 A sample is where the probe was and the normal force it felt. The map is drawn in the top view
-of the *surface* points above the probe (probe position + depth · normal): that is the view the
-ground-truth outlines are drawn in, and on a curved surface it differs from the probe's own top
-view by depth × sin(slope) (1 mm at 20° slope and 3 mm depth).
+of the probe points (``depth=0``, what ``rmis.pipeline`` does: where the tissue was pressed) or
+of the surface points above them (probe position + depth · normal); on a slope the two differ
+by depth × sin(slope) (1 mm at 20° slope and 3 mm depth).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from .forcemap import INTERPOLATION_METHODS, default_mls_radius, interpolate_for
 __all__ = ["GAP_FACTOR", "ForceMap", "build_force_map"]
 
 #: Default ``max_gap`` of :func:`build_force_map` in units of the samples' 95th-percentile
-#: Delaunay circumradius.
+#: empty-circle radius (Delaunay circumradius, circles centred inside the samples' hull).
 GAP_FACTOR = 1.25
 
 
@@ -214,7 +214,7 @@ def build_force_map(
         or ``"linear"``.
     radius : MLS radius (m), default :func:`rmis.palpation.default_mls_radius`.
     max_gap : nodes farther than this (m) from every sample are left off the map; default
-        1.25 × the samples' 95th-percentile Delaunay circumradius (:data:`GAP_FACTOR` ×
+        1.25 × the samples' 95th-percentile empty-circle radius (:data:`GAP_FACTOR` ×
         ``default_mls_radius / 4``). On a raster that circumradius is about half the line
         spacing, as is the distance from a node midway between two lines to both: 25 % more
         keeps every such node (with the robot's jitter) and drops the nodes past the last

@@ -35,7 +35,14 @@ from rmis.plant.materials import Material, material_from_spec
 from rmis.plant.surfaces import Cylinder, MeshSurface, Plane, SphereCap, Surface
 from rmis.plant.tumours import Disc, Ellipsoid, ExtrudedPolygon, MeshTumour, Tumour
 
-__all__ = ["DEFAULT_THICKNESS", "Phantom", "load_phantom", "phantom_from_dict", "read_spec"]
+__all__ = [
+    "DEFAULT_THICKNESS",
+    "Phantom",
+    "load_phantom",
+    "parse_yaml",
+    "phantom_from_dict",
+    "read_spec",
+]
 
 DEFAULT_THICKNESS = 0.015
 SURFACE_KINDS = ("plane", "cylinder", "sphere_cap", "mesh")
@@ -178,6 +185,14 @@ class _SpecLoader:
         return cls._cls
 
 
+def parse_yaml(text: str):
+    """``yaml.safe_load`` with YAML 1.2 floats (``1e-3`` is a number): how rmis reads every YAML
+    it is given, spec files and ``rmis … --set KEY=VALUE`` values alike."""
+    import yaml
+
+    return yaml.load(text, Loader=_SpecLoader.get())
+
+
 def read_spec(path) -> dict:
     """Parse a ``.yaml``/``.yml``/``.json`` spec file into a dict (no validation)."""
     p = Path(path).expanduser()
@@ -193,7 +208,7 @@ def read_spec(path) -> dict:
         import yaml
 
         try:
-            d = yaml.load(text, Loader=_SpecLoader.get())
+            d = parse_yaml(text)
         except yaml.YAMLError as e:
             raise ValueError(f"spec: {p}: invalid YAML ({e})") from None
     else:

@@ -125,8 +125,10 @@ def test_quality_thresholds_are_options():
     assert not detect_edge(*profile(4), max_sigma=1e-7).accepted
 
 
-def test_locate_edges_maps_lengths_to_surface_points():
-    cap = SphereCap((0.04, 0.04), radius=0.06)
+@pytest.mark.parametrize("at", ["probe", "surface"])
+def test_locate_edges_maps_lengths_to_probe_or_surface_points(at):
+    radius = 0.06
+    cap = SphereCap((0.04, 0.04), radius=radius)
     t = np.linspace(0, 2 * np.pi, 256, endpoint=False)
     outline = np.column_stack([0.006 * np.cos(t), 0.006 * np.sin(t)])
     plan = edge_scan_paths(cap, outline, 8, centroids=[(0, 0)])
@@ -135,17 +137,25 @@ def test_locate_edges_maps_lengths_to_surface_points():
         lengths = p.coordinate_of(p.points)
         force = logistic4(lengths, 0.3, -0.05, 4e-3 + 0.1e-3 * k, 0.5e-3)
         profiles.append((lengths, force) if k != 3 else (lengths, np.full_like(lengths, 0.3)))
-    edges = locate_edges(plan.paths, profiles)
+    edges = locate_edges(plan.paths, profiles, at=at)
     assert [e.path_index for e in edges] == [p.index for p in plan.paths]
     assert [e.accepted for e in edges] == [k != 3 for k in range(8)]
+    (apex,), _ = cap.height_normal(np.zeros((1, 2)))
+    centre = np.array([0.0, 0.0, apex - radius])
     for k, (e, p) in enumerate(zip(edges, plan.paths, strict=True)):
         if k == 3:
             assert np.isnan(e.position).all() or not e.accepted
             continue
-        expected_xy = p.origin + (4e-3 + 0.1e-3 * k) * p.axis
-        np.testing.assert_allclose(e.position[:2], expected_xy, atol=1e-9)
-        (h,), _ = cap.height_normal(e.position[None, :2])
-        assert e.position[2] == pytest.approx(h, abs=2e-6)  # on the surface
+        expected_xy = p.origin + (4e-3 + 0.1e-3 * k) * p.axis  # the surface point's top view
+        # A sphere's normals are radial: the surface point above a probe point is on its ray
+        # from the centre, depth farther out.
+        r = e.position - centre
+        below = p.depth if at == "probe" else 0.0
+        assert radius - np.linalg.norm(r) == pytest.approx(below, abs=2e-6)
+        surface_point = centre + r / np.linalg.norm(r) * radius
+        np.testing.assert_allclose(surface_point[:2], expected_xy, atol=2e-6)
+        if at == "probe":  # uphill (toward the apex) of the surface point
+            assert np.linalg.norm(e.position[:2]) < np.linalg.norm(expected_xy) - 0.2e-3
         assert e.length == pytest.approx(4e-3 + 0.1e-3 * k, abs=1e-9)
 
 
