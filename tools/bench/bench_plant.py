@@ -8,7 +8,8 @@ score is simulated seconds per wall second, the median of several runs; the peer
 
     python tools/bench/bench_plant.py [--runs 5] [--seconds 10] [--json]
 
-CSV columns: ``kernel, rmis_s, peer_s, ratio`` = ``plant_loop, wall_s, sim_s, realtime_factor``.
+Columns as every benchmark's (``_common.print_rows``): ``kernel, rmis_s, peer_s, ratio`` =
+``plant_loop, wall_s, sim_s, realtime_factor``, the peer being real time.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ _ROOT = Path(__file__).resolve().parents[2]
 if str(_ROOT / "python") not in sys.path:  # run from a source tree without an install
     sys.path.insert(0, str(_ROOT / "python"))
 
+from _common import print_rows  # noqa: E402
 from rmis.plant.plant import Plant  # noqa: E402
 
 DEPTH = 2e-3  # indentation (m)
@@ -71,8 +73,10 @@ def _one_run(plant: Plant, commands: np.ndarray) -> tuple[float, float, int, flo
     return wall, len(commands) * plant.dt, contact_ticks, cpu
 
 
-def run(json_out=None, runs: int = 5, seconds: float = 10.0, phantom: str = "planar") -> list[dict]:
-    """Time the loop; return one row per kernel (and write them as JSON to ``json_out``)."""
+def run(
+    json_out: bool = False, runs: int = 5, seconds: float = 10.0, phantom: str = "planar"
+) -> list[dict]:
+    """Time the loop, print its row (JSON with ``json_out``) and return it."""
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
     if not seconds > 0:
@@ -90,6 +94,7 @@ def run(json_out=None, runs: int = 5, seconds: float = 10.0, phantom: str = "pla
     row = {
         "kernel": "plant_loop",
         "rmis_s": wall,
+        "peer": "real time",
         "peer_s": sim,
         "ratio": sim / wall,
         "wall_s": wall,
@@ -104,8 +109,13 @@ def run(json_out=None, runs: int = 5, seconds: float = 10.0, phantom: str = "pla
         "contact_fraction": contact_fraction,
     }
     rows = [row]
-    if json_out is not None:
-        Path(json_out).write_text(json.dumps(rows, indent=2) + "\n")
+    print_rows([{k: v for k, v in row.items() if k != "wall_s_all"}], json_out)
+    if not json_out:
+        print(
+            f"# {row['us_per_tick']:.1f} us per 2 ms tick, {row['realtime_factor']:.1f}x real "
+            f"time (median of {runs}; {row['cpu_realtime_factor']:.1f}x on CPU time), in "
+            f"contact {100 * contact_fraction:.0f}% of ticks"
+        )
     return rows
 
 
@@ -114,23 +124,12 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     ap.add_argument("--phantom", default="planar")
-    ap.add_argument("--json", action="store_true", help="print JSON instead of CSV")
+    ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     ap.add_argument("--json-out", type=Path, default=None, help="also write JSON to this file")
     args = ap.parse_args(argv)
-    rows = run(args.json_out, runs=args.runs, seconds=args.seconds, phantom=args.phantom)
-    if args.json:
-        print(json.dumps(rows, indent=2))
-    else:
-        print("kernel,rmis_s,peer_s,ratio")
-        for r in rows:
-            print(f"{r['kernel']},{r['rmis_s']:.4f},{r['peer_s']:.4f},{r['ratio']:.2f}")
-        r = rows[0]
-        print(
-            f"# {r['us_per_tick']:.1f} us per 2 ms tick, {r['realtime_factor']:.1f}x real time "
-            f"(median of {r['runs']}; {r['cpu_realtime_factor']:.1f}x on CPU time), "
-            f"in contact {100 * r['contact_fraction']:.0f}% of ticks",
-            file=sys.stderr,
-        )
+    rows = run(args.json, runs=args.runs, seconds=args.seconds, phantom=args.phantom)
+    if args.json_out is not None:
+        args.json_out.write_text(json.dumps(rows, indent=2) + "\n")
     return 0
 
 
