@@ -61,10 +61,10 @@ class LocalizeOptions:
     one sample, ``dwell`` at each path's start, ``stiffness`` of the controller's admittance.
     Force map: ``map_method``, ``map_resolution``, ``mls_radius`` and ``max_gap`` (``None``:
     ``build_force_map``'s defaults, 4 mm and 1.25 mm on a 2 mm raster). FM-2: ``rule``,
-    ``k``, ``range_fraction``, ``outline_level``, ``min_area``. TL-1: ``inner``, ``outer``,
-    ``direction``. TL-2: ``edge_method``, ``edge_fraction``, ``min_snr``, ``max_sigma``,
-    ``outline_method``, ``min_edges``, ``confirm`` (drop detections with fewer than
-    ``min_edges`` accepted edges).
+    ``k``, ``range_fraction``, ``outline_level``, ``min_area``. TL-1: ``edge_depth``
+    (``None``: ``depth``), ``inner``, ``outer``, ``direction``. TL-2: ``edge_method``,
+    ``edge_fraction``, ``min_snr``, ``max_sigma``, ``outline_method``, ``min_edges``,
+    ``confirm`` (drop detections with fewer than ``min_edges`` accepted edges).
     ``locate_at``: map samples and place edges at the probe point (``"probe"``) or at the
     surface point above it (``"surface"``). Output: ``figures``.
     """
@@ -94,6 +94,7 @@ class LocalizeOptions:
     outline_level: float | None = 0.5
     min_area: float = 3e-6
     # TL-1
+    edge_depth: float | None = None
     inner: float = 4e-3
     outer: float = 4e-3
     direction: str = "shortest"
@@ -136,7 +137,7 @@ class LocalizeOptions:
             object.__setattr__(self, name, positive(getattr(self, name), name))
         object.__setattr__(self, "angle", number(self.angle, "angle"))
         object.__setattr__(self, "min_snr", non_negative(self.min_snr, "min_snr"))
-        for name in ("edge_speed", "mls_radius", "max_gap"):
+        for name in ("edge_speed", "edge_depth", "mls_radius", "max_gap"):
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, positive(v, name))
@@ -389,7 +390,7 @@ def _edge_stage(phantom, surface, acq, n_paths: int, seed: int, opts, progress):
         centroids=[t.centroid for t in tumours],
         inner=opts.inner,
         outer=opts.outer,
-        depth=opts.depth,
+        depth=opts.depth if opts.edge_depth is None else opts.edge_depth,
         step=opts.step,
         direction=opts.direction,
     )

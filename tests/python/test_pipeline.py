@@ -218,6 +218,8 @@ def test_table1_markdown_puts_the_paper_beside_ours():
         (lambda: localize(TINY, 8, edge_fraction=1.5), "edge_fraction"),
         (lambda: localize(TINY, 8, edge_method="psychic"), "edge_method"),
         (lambda: localize(TINY, 8, confirm="yes"), "confirm"),
+        (lambda: localize(TINY, 8, locate_at="tip"), "locate_at"),
+        (lambda: localize(TINY, 8, edge_depth=-1e-3), "edge_depth"),
         (lambda: table1(seeds=0, out_dir=None), "seeds"),
         (lambda: table1(seeds=1, out_dir=None, paths=(2,)), "paths"),
         (lambda: table1(seeds=1, out_dir=None, phantoms=("liver",)), "built-in"),
@@ -228,9 +230,30 @@ def test_bad_input_raises_value_error_naming_it(call, match):
         call()
 
 
+def test_edge_scans_and_edges_follow_their_options(run):
+    import time
+
+    from rmis.pipeline import _Acquisition, _localize
+    from rmis.plant.phantom import load_phantom
+
+    r, _, _ = run
+    ph = load_phantom(TINY)
+    acq = _Acquisition(r.raster.plan, r.raster, r.force_map, r.search)
+    assert {p.depth for p in r.edge_scan.plan.paths} == {3e-3}  # the raster's depth
+    opts = LocalizeOptions(edge_depth=2e-3, locate_at="surface", figures=False, **FAST)
+    out = _localize(ph, ph.surface, "ground-truth", acq, 8, 0, opts, None, None, time.time())
+    assert {p.depth for p in out.edge_scan.plan.paths} == {2e-3}
+    # On a level plane the surface point is straight above the probe point: same top view.
+    for e in out.edges:
+        if e.accepted:
+            assert e.position[2] == pytest.approx(0.0, abs=1e-9)  # on the surface
+    assert out.metrics.iou >= IOU_FLOOR
+
+
 def test_options_are_documented_defaults():
     o = LocalizeOptions()
     assert (o.depth, o.spacing, o.step, o.speed) == (3e-3, 2e-3, 0.5e-3, 1e-3)
     assert o.edge_method == "sigmoid" and 0 < o.edge_fraction < 0.5
+    assert o.locate_at == "probe" and o.edge_depth is None
     assert o.to_dict()["inner"] == 4e-3
     assert math.isfinite(o.travel_speed)

@@ -184,3 +184,5 @@ def test_locate_edges_needs_one_profile_per_path():
         locate_edges(plan.paths, [])
     with pytest.raises(ValueError, match="pair"):
         locate_edges(plan.paths[:1], [np.zeros(10)])
+    with pytest.raises(ValueError, match="at: "):
+        locate_edges(plan.paths, [], at="tip")
