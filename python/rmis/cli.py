@@ -94,13 +94,13 @@ def _print_localize(r) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from rmis.metrics import RESULT_KEYS
+
     def cell(v, digits):
         return "—" if v is None or v != v else f"{v:.{digits}f}"
 
     names = ("sensitivity", "specificity", "IoU", "error (mm²)", "error (%)", "Hausdorff (mm)")
     digits = (3, 3, 3, 1, 1, 2)
-    from rmis.metrics import RESULT_KEYS
-
     t = Table(title=f"{r.phantom}, {r.paths} paths per tumour")
     t.add_column("metric")
     t.add_column("all", justify="right")
