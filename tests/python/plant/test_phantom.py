@@ -409,3 +409,17 @@ def test_documented_example_loads():
     doc = (REPO / "docs" / "phantoms.md").read_text()
     body = (REPO / "examples" / "phantoms" / "sphere-cap-three-tumours.yaml").read_text()
     assert body.split("\n", 1)[1].strip() in doc
+
+
+@pytest.mark.parametrize("name", ["calibration-disc", "calibration-slope", "planar-ellipsoid"])
+def test_calibration_and_example_phantoms_are_what_their_comments_say(name):
+    p = load_phantom(REPO / "examples" / "phantoms" / f"{name}.yaml")
+    assert p.name == name and len(p.tumours) == 1
+    if name == "calibration-slope":
+        # Cover from 1.6 mm downhill to 3.0 mm uphill: the surface over the disc's rim.
+        (t,) = p.tumours
+        theta = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+        rim = np.column_stack([0.012 + 0.0059 * np.cos(theta), 0.0059 * np.sin(theta)])
+        h, _ = p.surface.height_normal(rim)
+        cover = h - t.top_height(rim)
+        assert 1.5e-3 < cover.min() < 1.7e-3 and 2.9e-3 < cover.max() < 3.1e-3
