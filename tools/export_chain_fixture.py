@@ -32,40 +32,12 @@ if str(_ROOT / "python") not in sys.path:  # run from a source tree without an i
 from rmis.plant.robot import (  # noqa: E402
     BALL_RADIUS,
     DEFAULT_SHAFT_LENGTH,
-    axis_angle_pose,
+    bullet_link_poses,
     load_chain,
-    pose_matrix,
     tool_urdf_path,
 )
 
 DEFAULT_OUT = _ROOT / "tests" / "cpp" / "fixtures" / "ur5e_chain.txt"
-
-
-def bullet_link_poses(client, body: int, q) -> dict[str, np.ndarray]:
-    """URDF link frames (base frame) from PyBullet's double-precision joint model.
-
-    PyBullet gives each joint frame relative to the parent's inertial frame and reports its
-    orientation inverted, hence the conjugate.
-    """
-    frames = {-1: np.eye(4)}
-    out = {}
-    k = 0
-    for j in range(client.getNumJoints(body)):
-        info = client.getJointInfo(body, j)
-        parent = info[16]
-        dyn = client.getDynamicsInfo(body, parent)
-        o = info[15]
-        t = (
-            frames[parent]
-            @ pose_matrix(dyn[3], dyn[4])
-            @ pose_matrix(info[14], (-o[0], -o[1], -o[2], o[3]))
-        )
-        if info[2] == pybullet.JOINT_REVOLUTE:
-            t = t @ axis_angle_pose(info[13], q[k])
-            k += 1
-        frames[j] = t
-        out[info[12].decode()] = t
-    return out
 
 
 def _g(v: float) -> str:

@@ -35,6 +35,7 @@ __all__ = [
     "Joint",
     "arm_urdf_path",
     "axis_angle_pose",
+    "bullet_link_poses",
     "ik",
     "load_chain",
     "pose_matrix",
@@ -339,6 +340,37 @@ def axis_angle_pose(axis, angle: float) -> np.ndarray:
     t = np.eye(4)
     t[:3, :3] = np.eye(3) + math.sin(theta) * k + (1 - math.cos(theta)) * k @ k
     return t
+
+
+def bullet_link_poses(client, body: int, q) -> dict[str, np.ndarray]:
+    """Link frames (4, 4) by child link name, composed from PyBullet's own double-precision joint
+    model (``getJointInfo``, ``getDynamicsInfo``) at joint angles ``q`` (revolute joints in order):
+    the independent reference the kinematics fixture and tests compare :class:`Chain` with.
+
+    PyBullet gives each joint frame relative to the parent's inertial frame and reports its
+    orientation inverted, hence the conjugate.
+    """
+    import pybullet
+
+    frames = {-1: np.eye(4)}
+    out = {}
+    k = 0
+    for j in range(client.getNumJoints(body)):
+        info = client.getJointInfo(body, j)
+        parent = info[16]
+        dyn = client.getDynamicsInfo(body, parent)
+        o = info[15]
+        t = (
+            frames[parent]
+            @ pose_matrix(dyn[3], dyn[4])
+            @ pose_matrix(info[14], (-o[0], -o[1], -o[2], o[3]))
+        )
+        if info[2] == pybullet.JOINT_REVOLUTE:
+            t = t @ axis_angle_pose(info[13], q[k])
+            k += 1
+        frames[j] = t
+        out[info[12].decode()] = t
+    return out
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

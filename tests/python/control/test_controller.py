@@ -15,7 +15,7 @@ from pybullet_utils.bullet_client import BulletClient
 from rmis.control import ControllerParams, ControllerState, RcmImpedanceController
 from rmis.plant.contact import ContactParams
 from rmis.plant.plant import Plant, PlantConfig
-from rmis.plant.robot import load_chain, tool_urdf_path
+from rmis.plant.robot import bullet_link_poses, load_chain, tool_urdf_path
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -37,7 +37,6 @@ def plant():
 
 
 def test_kdl_fk_equals_pybullet_live_for_random_configurations():
-    exporter = _exporter()
     urdf = tool_urdf_path()
     ctrl = RcmImpedanceController.from_urdf(urdf, trocar=(0.0, 0.0, 1.0))
     client = BulletClient(connection_mode=pybullet.DIRECT)
@@ -54,7 +53,7 @@ def test_kdl_fk_equals_pybullet_live_for_random_configurations():
         worst_p = worst_r = worst_state = 0.0
         for _ in range(100):
             q = rng.uniform(-2 * math.pi, 2 * math.pi, 6)
-            want = exporter.bullet_link_poses(client, body, q)["tip"]
+            want = bullet_link_poses(client, body, q)["tip"]
             got = ctrl.kinematics.fk(q)
             worst_p = max(worst_p, float(np.abs(got[:3, 3] - want[:3, 3]).max()))
             d = got[:3, :3].T @ want[:3, :3]

@@ -18,6 +18,7 @@ from rmis.plant.robot import (
     Chain,
     arm_urdf_path,
     axis_angle_pose,
+    bullet_link_poses,
     ik,
     load_chain,
     pose_matrix,
@@ -60,33 +61,6 @@ def bullet():
 
 def _load(client, path):
     return client.loadURDF(str(path), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
-
-
-def _bullet_model_fk(client, body, q) -> dict[str, np.ndarray]:
-    """Link frames composed from PyBullet's own double-precision joint model (getJointInfo).
-
-    PyBullet gives each joint frame relative to the parent's inertial frame and reports its
-    orientation inverted, hence the conjugate.
-    """
-    frames = {-1: np.eye(4)}
-    names = {}
-    k = 0
-    for j in range(client.getNumJoints(body)):
-        info = client.getJointInfo(body, j)
-        parent = info[16]
-        dyn = client.getDynamicsInfo(body, parent)
-        o = info[15]
-        t = (
-            frames[parent]
-            @ pose_matrix(dyn[3], dyn[4])
-            @ pose_matrix(info[14], (-o[0], -o[1], -o[2], o[3]))
-        )
-        if info[2] == pybullet.JOINT_REVOLUTE:
-            t = t @ axis_angle_pose(info[13], q[k])
-            k += 1
-        frames[j] = t
-        names[info[12].decode()] = t
-    return names
 
 
 def test_pose_matrix_matches_pybullet_and_identity():
@@ -146,7 +120,7 @@ def test_pybullet_model_of_the_urdf_matches_published_dh(bullet):
     for _ in range(100):
         q = rng.uniform(-2 * math.pi, 2 * math.pi, 6)
         want = dh_fk(q)
-        got = _bullet_model_fk(bullet, body, q)["flange"]
+        got = bullet_link_poses(bullet, body, q)["flange"]
         worst_model = max(worst_model, float(np.abs(got[:3, 3] - want[:3, 3]).max()))
         assert np.allclose(got[:3, :3], want[:3, :3], atol=1e-12, rtol=0)
         # PyBullet's simulated state after a reset, read back through getLinkState.
