@@ -90,35 +90,16 @@ void KdTree::radius_search(const double* query, double radius, std::vector<Index
 KdTree::Index KdTree::nearest(const double* query, double* dist2) const {
   double best = std::numeric_limits<double>::infinity();
   Index best_i = -1;
-  std::int32_t stack[128];
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const std::int32_t id = stack[--top];
-    // >, not >=: a box at exactly the best distance may hold a lower-index tie.
-    if (box_min_dist2(id, query) > best) continue;
-    const Node& nd = nodes_[static_cast<std::size_t>(id)];
-    if (nd.left < 0) {
-      for (Index p = nd.begin; p < nd.end; ++p) {
+  descend_nearest(
+      query, [&] { return best; },
+      [&](Index p) {
         const double s = point_dist2(p, query);
         const Index i = order_[static_cast<std::size_t>(p)];
         if (best_i < 0 || s < best || (s == best && i < best_i)) {
           best = s;
           best_i = i;
         }
-      }
-      continue;
-    }
-    // Nearer child last on the stack, so it is searched first and tightens the bound early.
-    const double dl = box_min_dist2(nd.left, query), dr = box_min_dist2(nd.right, query);
-    if (dl <= dr) {
-      stack[top++] = nd.right;
-      stack[top++] = nd.left;
-    } else {
-      stack[top++] = nd.left;
-      stack[top++] = nd.right;
-    }
-  }
+      });
   if (dist2) *dist2 = best;
   return best_i;
 }
@@ -130,23 +111,16 @@ void KdTree::k_nearest(const double* query, Index k, std::vector<Index>& indices
   // A max-heap of the k best (squared distance, original index) pairs found so far.
   std::vector<std::pair<double, Index>> heap;
   heap.reserve(static_cast<std::size_t>(k));
-  auto worst = [&] {
-    return heap.size() < static_cast<std::size_t>(k) ? std::numeric_limits<double>::infinity()
-                                                     : heap.front().first;
-  };
-  std::int32_t stack[128];
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const std::int32_t id = stack[--top];
-    // >, not >=: a box at exactly the current worst distance may hold a lower-index tie.
-    if (box_min_dist2(id, query) > worst()) continue;
-    const Node& nd = nodes_[static_cast<std::size_t>(id)];
-    if (nd.left < 0) {
-      for (Index p = nd.begin; p < nd.end; ++p) {
+  const auto full = static_cast<std::size_t>(k);
+  descend_nearest(
+      query,
+      [&] {
+        return heap.size() < full ? std::numeric_limits<double>::infinity() : heap.front().first;
+      },
+      [&](Index p) {
         const std::pair<double, Index> cand{point_dist2(p, query),
                                             order_[static_cast<std::size_t>(p)]};
-        if (heap.size() < static_cast<std::size_t>(k)) {
+        if (heap.size() < full) {
           heap.push_back(cand);
           std::push_heap(heap.begin(), heap.end());
         } else if (cand < heap.front()) {
@@ -154,19 +128,7 @@ void KdTree::k_nearest(const double* query, Index k, std::vector<Index>& indices
           heap.back() = cand;
           std::push_heap(heap.begin(), heap.end());
         }
-      }
-      continue;
-    }
-    // Nearer child last on the stack, so it is searched first and tightens the bound early.
-    const double dl = box_min_dist2(nd.left, query), dr = box_min_dist2(nd.right, query);
-    if (dl <= dr) {
-      stack[top++] = nd.right;
-      stack[top++] = nd.left;
-    } else {
-      stack[top++] = nd.left;
-      stack[top++] = nd.right;
-    }
-  }
+      });
   std::sort_heap(heap.begin(), heap.end());
   indices.clear();
   if (dist2) dist2->clear();

@@ -62,6 +62,11 @@ class KdTree {
   double box_min_dist2(std::int32_t node, const double* query) const;
   double box_max_dist2(std::int32_t node, const double* query) const;
   double point_dist2(Index pos, const double* query) const;
+  // Nearest-first descent shared by nearest() and k_nearest(): skips every box farther than
+  // bound() (> , not >=, so a box at exactly the bound may still hold a lower-index tie) and
+  // calls leaf(p) for each tree position p of the leaves it reaches, nearer child first.
+  template <class Bound, class Leaf>
+  void descend_nearest(const double* query, Bound&& bound, Leaf&& leaf) const;
 
   Index n_ = 0, d_ = 0, leaf_size_ = 16;
   std::vector<double> coords_;   // d blocks of N, tree order
@@ -103,6 +108,31 @@ inline double KdTree::point_dist2(Index pos, const double* q) const {
     s += u * u;
   }
   return s;
+}
+
+template <class Bound, class Leaf>
+void KdTree::descend_nearest(const double* query, Bound&& bound, Leaf&& leaf) const {
+  std::int32_t stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const std::int32_t id = stack[--top];
+    if (box_min_dist2(id, query) > bound()) continue;
+    const Node& nd = nodes_[static_cast<std::size_t>(id)];
+    if (nd.left < 0) {
+      for (Index p = nd.begin; p < nd.end; ++p) leaf(p);
+      continue;
+    }
+    // Nearer child last on the stack, so it is searched first and tightens the bound early.
+    const double dl = box_min_dist2(nd.left, query), dr = box_min_dist2(nd.right, query);
+    if (dl <= dr) {
+      stack[top++] = nd.right;
+      stack[top++] = nd.left;
+    } else {
+      stack[top++] = nd.left;
+      stack[top++] = nd.right;
+    }
+  }
 }
 
 template <class F>
