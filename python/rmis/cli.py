@@ -164,6 +164,18 @@ def _table1(args) -> int:
     return 0
 
 
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    """The options every pipeline command takes: ``--set`` and ``--no-progress``."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any localize option, e.g. --set depth=2e-3 (SI units; docs/localize.md lists them)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rmis", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"rmis {__version__}")
@@ -198,14 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     loc.add_argument("--surface", default="ground-truth", choices=["ground-truth", "reconstructed"])
     loc.add_argument("--out", default="out/localize", help="writes result.json and figures here")
     loc.add_argument("--json", action="store_true", help="print result.json instead of a table")
-    loc.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="any localize option, e.g. --set depth=2e-3 (SI units; docs/localize.md lists them)",
-    )
-    loc.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    _add_run_options(loc)
     loc.set_defaults(func=_localize)
 
     tab = sub.add_parser(
@@ -223,14 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="built-in names or spec files (default: planar curved kidney)",
     )
     tab.add_argument("--figures", action="store_true", help="also write every run's figures")
-    tab.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="any localize option, e.g. --set depth=2e-3 (SI units; docs/localize.md lists them)",
-    )
-    tab.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    _add_run_options(tab)
     tab.set_defaults(func=_table1)
     return p
 
