@@ -31,6 +31,7 @@ from shapely.geometry import Polygon, box
 from shapely.geometry.polygon import orient
 
 from rmis.geometry import TriangleMesh, VerticalRayCaster, closest_points_on_triangles
+from rmis.plant._fields import points3, positive
 
 __all__ = ["Cylinder", "MeshSurface", "Plane", "SphereCap", "Surface"]
 
@@ -44,15 +45,6 @@ def _xy(xy) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] < 2:
         raise ValueError(f"xy: expected shape (N, 2), got {np.shape(xy)}")
     return a[:, :2]
-
-
-def _p3(p) -> np.ndarray:
-    a = np.asarray(p, dtype=np.float64)
-    if a.ndim == 1 and a.shape[0] == 3:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"points: expected shape (N, 3), got {np.shape(p)}")
-    return a
 
 
 class Surface(ABC):
@@ -100,7 +92,7 @@ class Surface(ABC):
 
     def signed_distance(self, points) -> np.ndarray:
         """Distance to the surface, negative for points under it (inside the tissue's top)."""
-        p = _p3(points)
+        p = points3(points)
         q, _ = self.closest_point(p)
         d = np.linalg.norm(p - q, axis=1)
         h = self.height(p[:, :2])
@@ -124,14 +116,6 @@ def _check_size(size) -> tuple[float, float]:
         if not (math.isfinite(s) and s > 0):
             raise ValueError(f"{name}: must be > 0, got {s}")
     return sx, sy
-
-
-def _check_positive(value, name: str) -> float:
-    """``value`` as a float; ``ValueError`` naming ``name`` unless it is finite and > 0."""
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name}: must be > 0, got {value}")
-    return v
 
 
 def _grid_mesh(surface: Surface, resolution: float) -> TriangleMesh:
@@ -187,7 +171,7 @@ class _Rect(Surface):
     def _init_size_radius(self) -> tuple[float, float, float]:
         """Check ``size`` and ``radius`` (finite, > 0) and store them as floats."""
         sx, sy = self._init_size()
-        r = _check_positive(self.radius, "radius")
+        r = positive(self.radius, "radius")
         object.__setattr__(self, "radius", r)
         return sx, sy, r
 
@@ -223,7 +207,7 @@ class Plane(_Rect):
         return _NAN4
 
     def closest_point(self, points):
-        p = _p3(points)
+        p = points3(points)
         hx, hy = self.size[0] / 2, self.size[1] / 2
         q = np.column_stack(
             [np.clip(p[:, 0], -hx, hx), np.clip(p[:, 1], -hy, hy), np.zeros(len(p))]
@@ -291,7 +275,7 @@ class Cylinder(_Rect):
         return (s - r, 0.0, u / r, s / r)
 
     def closest_point(self, points):
-        p = _p3(points)
+        p = points3(points)
         r = self.radius
         ui, wi = self._ui, 1 - self._ui
         half_u, half_w = self.size[ui] / 2, self.size[wi] / 2
@@ -340,7 +324,7 @@ class SphereCap(_Rect):
         return (s - r, x / r, y / r, s / r)
 
     def closest_point(self, points):
-        p = _p3(points)
+        p = points3(points)
         r = self.radius
         hx, hy = self.size[0] / 2, self.size[1] / 2
         c = np.array([0.0, 0.0, -r])
@@ -497,7 +481,7 @@ class MeshSurface(Surface):
 
         if not isinstance(self.mesh, TriangleMesh):
             raise ValueError(f"mesh: expected a TriangleMesh, got {type(self.mesh).__name__}")
-        res = _check_positive(self.resolution, "resolution")
+        res = positive(self.resolution, "resolution")
         object.__setattr__(self, "resolution", res)
         mesh = self.mesh.compacted()
         if mesh.n_faces == 0:
@@ -625,7 +609,7 @@ class MeshSurface(Surface):
         return (h, -sx * inv, -sy * inv, inv)
 
     def closest_point(self, points):
-        p = _p3(points)
+        p = points3(points)
         q = np.empty_like(p)
         n = np.empty_like(p)
         for s in range(0, len(p), 4096):  # bounded memory for the candidate pairs

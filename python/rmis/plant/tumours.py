@@ -28,6 +28,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from rmis.geometry import TriangleMesh, VerticalRayCaster
+from rmis.plant._fields import points3, positive
 from rmis.plant.materials import Material
 
 __all__ = ["Disc", "Ellipsoid", "ExtrudedPolygon", "MeshTumour", "Tumour"]
@@ -37,15 +38,6 @@ __all__ = ["Disc", "Ellipsoid", "ExtrudedPolygon", "MeshTumour", "Tumour"]
 OUTLINE_VERTICES = 512
 
 
-def _pts(points) -> np.ndarray:
-    a = np.asarray(points, dtype=np.float64)
-    if a.ndim == 1 and a.shape[0] == 3:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"points: expected shape (N, 3), got {np.shape(points)}")
-    return a
-
-
 def _xy(xy) -> np.ndarray:
     a = np.asarray(xy, dtype=np.float64)
     if a.ndim == 1 and a.shape[0] in (2, 3):
@@ -53,13 +45,6 @@ def _xy(xy) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] < 2:
         raise ValueError(f"xy: expected shape (N, 2), got {np.shape(xy)}")
     return a[:, :2]
-
-
-def _positive(v, name: str) -> float:
-    x = float(v)
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"{name}: must be > 0, got {v}")
-    return x
 
 
 def _finite(v, name: str) -> float:
@@ -87,7 +72,7 @@ class Tumour(ABC):
         """Axis-aligned box ``(lo (3,), hi (3,))`` enclosing the tumour."""
 
     def contains(self, points) -> np.ndarray:
-        p = _pts(points)
+        p = points3(points)
         out = np.zeros(len(p), dtype=bool)
         lo, hi = self.bounds3d()
         m = np.all((p >= lo) & (p <= hi), axis=1)
@@ -109,7 +94,7 @@ class Tumour(ABC):
 
 
 def _check_modulus(self) -> None:
-    object.__setattr__(self, "youngs_modulus", _positive(self.youngs_modulus, "youngs_modulus"))
+    object.__setattr__(self, "youngs_modulus", positive(self.youngs_modulus, "youngs_modulus"))
     if self.material is not None and not isinstance(self.material, Material):
         raise ValueError(f"material: expected a Material, got {type(self.material).__name__}")
 
@@ -127,7 +112,7 @@ class Ellipsoid(Tumour):
 
     def __post_init__(self) -> None:
         c = tuple(_finite(v, f"center[{i}]") for i, v in enumerate(self.center))
-        r = tuple(_positive(v, f"radii[{i}]") for i, v in enumerate(self.radii))
+        r = tuple(positive(v, f"radii[{i}]") for i, v in enumerate(self.radii))
         if len(c) != 3 or len(r) != 3:
             raise ValueError("center, radii: need three values each")
         object.__setattr__(self, "center", c)
@@ -189,8 +174,8 @@ class Disc(Tumour):
         if len(c) != 2:
             raise ValueError(f"center: expected (x, y), got {self.center!r}")
         object.__setattr__(self, "center", c)
-        object.__setattr__(self, "radius", _positive(self.radius, "radius"))
-        object.__setattr__(self, "height", _positive(self.height, "height"))
+        object.__setattr__(self, "radius", positive(self.radius, "radius"))
+        object.__setattr__(self, "height", positive(self.height, "height"))
         object.__setattr__(self, "z_top", _finite(self.z_top, "z_top"))
         _check_modulus(self)
 
@@ -252,7 +237,7 @@ class ExtrudedPolygon(Tumour):
         object.__setattr__(self, "polygon", v)
         object.__setattr__(self, "_poly", poly)
         shapely.prepare(poly)
-        object.__setattr__(self, "height", _positive(self.height, "height"))
+        object.__setattr__(self, "height", positive(self.height, "height"))
         object.__setattr__(self, "z_top", _finite(self.z_top, "z_top"))
         _check_modulus(self)
 
