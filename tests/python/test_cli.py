@@ -1,6 +1,7 @@
 """The `rmis` command: each subcommand runs, writes what it says, and reports bad input."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -23,23 +24,13 @@ def test_unknown_command_exits_with_usage_error():
     assert exc.value.code == 2
 
 
-# The pipeline's small fast phantom (tests/python/test_pipeline.py), as a user's spec file.
-TINY_YAML = """
-name: tiny-disc
-surface: {kind: plane, size: [0.022, 0.022], thickness: 0.015}
-material: {youngs_modulus: 30.0e3, poisson_ratio: 0.49, friction: 0.3}
-tumours:
-  - {shape: disc, center: [0.001, -0.0005], radius: 0.0035, depth: 0.002, height: 0.003,
-     youngs_modulus: 60.0e3}
-"""
 FAST = ["--set", "speed=4e-3", "--set", "travel_speed=20e-3", "--set", "dwell=2"]
 
 
 @pytest.fixture
-def tiny(tmp_path):
-    path = tmp_path / "tiny.yaml"
-    path.write_text(TINY_YAML)
-    return path
+def tiny():
+    """The pipeline tests' small fast phantom, as a user's spec file."""
+    return Path(__file__).resolve().parent / "data" / "tiny-disc.yaml"
 
 
 def test_localize_json_is_result_json_and_progress_goes_to_stderr(tiny, tmp_path, capsys):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,24 +21,12 @@ from rmis.pipeline import (
     table1,
     table1_markdown,
 )
+from rmis.plant.phantom import read_spec
 
-# A small fast phantom: a 22 x 22 mm plane with one walled tumour (a disc 7 mm across, 3 mm
-# thick, its top 2 mm down), swept faster than the paper's 1 mm/s so that a run takes seconds.
-TINY = {
-    "name": "tiny-disc",
-    "surface": {"kind": "plane", "size": [0.022, 0.022], "thickness": 0.015},
-    "material": {"youngs_modulus": 30e3, "poisson_ratio": 0.49, "friction": 0.3},
-    "tumours": [
-        {
-            "shape": "disc",
-            "center": [0.001, -0.0005],
-            "radius": 0.0035,
-            "depth": 0.002,
-            "height": 0.003,
-            "youngs_modulus": 60e3,
-        }
-    ],
-}
+# A small fast phantom (tests/python/data/tiny-disc.yaml), swept faster than the paper's 1 mm/s
+# so that a run takes seconds.
+TINY_PATH = Path(__file__).resolve().parent / "data" / "tiny-disc.yaml"
+TINY = read_spec(TINY_PATH)
 NONE = {**TINY, "name": "no-tumour", "tumours": []}
 FAST = dict(speed=4e-3, travel_speed=20e-3, dwell=2.0)
 IOU_FLOOR = 0.93  # the calibrated edge rule gives 0.96-0.98 here; the midpoint rule 0.85
