@@ -76,6 +76,33 @@ if(RMIS_BUILD_PYTHON)
     cpp/bindings/control.cpp)
   target_link_libraries(_core PRIVATE rmis_forcemap rmis_control)
   install(TARGETS _core LIBRARY DESTINATION rmis COMPONENT python)
+
+  # .pyi stubs of rmis._core, so that mypy and editors see the C++ API: pybind11-stubgen (a
+  # build requirement) imports the module just built, from a scratch `rmis` package in the build
+  # tree (the real one would import numpy, torch... which a build environment need not have),
+  # and writes rmis/_core/{__init__,forcemap,control}.pyi. They are installed beside the
+  # extension, into the wheel and into the editable install's site-packages alike.
+  # A failure fails the build: --exit-code makes stubgen write nothing and exit 1 on any error
+  # (a raw C++ type in a signature, an unresolved name), the command's output is removed first
+  # so no stale stub survives, and the output left missing makes the next build try again:
+  # stubs that lie about the API would be worse than a red build. One kind of "error" is not
+  # one: a default argument that is a bound object without a Python spelling ("<...IkOptions
+  # object at 0x...>") becomes "= ...", which is how stubs write defaults anyway.
+  set(_rmis_stubgen_pkg ${CMAKE_CURRENT_BINARY_DIR}/stubgen)
+  set(_rmis_stubs ${CMAKE_CURRENT_BINARY_DIR}/stubs)
+  file(WRITE ${_rmis_stubgen_pkg}/rmis/__init__.py "")
+  add_custom_command(
+    OUTPUT ${_rmis_stubs}/rmis/_core/__init__.pyi
+    COMMAND ${CMAKE_COMMAND} -E rm -rf ${_rmis_stubs}
+    COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:_core> ${_rmis_stubgen_pkg}/rmis/
+    COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${_rmis_stubgen_pkg}
+            ${Python_EXECUTABLE} -m pybind11_stubgen rmis._core --exit-code -o ${_rmis_stubs}
+            "--ignore-invalid-expressions=^<[A-Za-z0-9_.]+ object at 0x[0-9a-f]+>$"
+    DEPENDS _core
+    COMMENT "Generating the rmis._core stubs (pybind11-stubgen)"
+    VERBATIM)
+  add_custom_target(rmis_core_stubs ALL DEPENDS ${_rmis_stubs}/rmis/_core/__init__.pyi)
+  install(DIRECTORY ${_rmis_stubs}/rmis/_core DESTINATION rmis COMPONENT python)
   # The robot description travels with the wheel; a source checkout reads third_party/ directly.
   install(FILES third_party/ur5e/ur5e.urdf third_party/ur5e/tool.urdf.in
           DESTINATION rmis/plant/ur5e COMPONENT python)

@@ -34,8 +34,11 @@ fi
 
 # Build requirements live in the venv so the editable build runs without isolation and rebuilds
 # incrementally in build/ (a fresh isolated environment per install would rebuild from scratch).
-"$VENV/bin/python" -c "import scikit_build_core, pybind11" 2>/dev/null ||
-  "${PIP[@]}" install "scikit-build-core>=0.10" "pybind11>=2.12" ninja cmake
+# The same list as pyproject.toml's [build-system].requires, plus the build tools: the build
+# generates the rmis._core stubs with pybind11-stubgen, which imports the module, which needs numpy.
+"$VENV/bin/python" -c "import scikit_build_core, pybind11, pybind11_stubgen, numpy" 2>/dev/null ||
+  "${PIP[@]}" install "scikit-build-core>=0.10" "pybind11>=2.12" "pybind11-stubgen>=2.5" \
+    "numpy>=1.24" ninja cmake
 
 stamp="$VENV/.rmis-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then

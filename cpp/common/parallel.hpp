@@ -1,18 +1,66 @@
 #pragma once
 // A tiny static-partition parallel loop on std::thread. Not OpenMP on purpose: PyTorch wheels
 // bundle their own libgomp, and two OpenMP runtimes in one process misbehave.
+//
+// The thread count never changes a result: every kernel splits its work so that each output
+// depends on its own index alone, or sums in a fixed order.
 #include <algorithm>
 #include <atomic>
 #include <cstddef>
+#include <cstdlib>
 #include <exception>
+#include <string>
 #include <thread>
 #include <vector>
 
+#if defined(__linux__)
+#include <sched.h>
+#endif
+
+#include "common/validate.hpp"
+
 namespace rmis {
 
-inline unsigned hardware_threads() {
+// The most threads RMIS_NUM_THREADS may ask for: a typo such as 10000000 must not spawn that many.
+constexpr unsigned kMaxThreads = 1024;
+
+// The value of RMIS_NUM_THREADS (`value`, null when unset): 0 when unset or empty (no override),
+// else a positive integer <= kMaxThreads. Anything else throws std::invalid_argument naming the
+// variable, from the call that would have used it: a wrong setting is reported, never ignored.
+inline unsigned parse_num_threads(const char* value) {
+  if (value == nullptr || *value == '\0') return 0;
+  unsigned long n = 0;
+  const char* c = value;
+  for (; *c >= '0' && *c <= '9' && n <= kMaxThreads; ++c)
+    n = 10 * n + static_cast<unsigned>(*c - '0');
+  if (*c != '\0' || n < 1 || n > kMaxThreads)
+    invalid("RMIS_NUM_THREADS", "must be an integer from 1 to " + format_number(kMaxThreads) +
+                                    ", got '" + value + "'");
+  return static_cast<unsigned>(n);
+}
+
+// The CPUs this process may run on: sched_getaffinity's set, which container CPU limits
+// (docker --cpuset-cpus, taskset, Kubernetes static CPU manager) shrink, unlike
+// hardware_concurrency(); hardware_concurrency() where the affinity cannot be read.
+inline unsigned available_cpus() {
+#if defined(__linux__)
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) == 0) {
+    const int n = CPU_COUNT(&set);
+    if (n > 0) return static_cast<unsigned>(n);
+  }
+#endif
   const unsigned n = std::thread::hardware_concurrency();
   return n == 0 ? 1u : n;
+}
+
+// What `threads = 0` means: RMIS_NUM_THREADS when set, else every CPU available to the process.
+// Read on each call (a getenv and a system call, negligible beside a kernel) so that a change of
+// the variable takes effect at once.
+inline unsigned hardware_threads() {
+  const unsigned n = parse_num_threads(std::getenv("RMIS_NUM_THREADS"));
+  return n != 0 ? n : available_cpus();
 }
 
 // Calls body(begin, end) on disjoint chunks covering [0, n). Chunks are contiguous so results
@@ -60,9 +108,10 @@ void parallel_for_dynamic(std::size_t n, Body&& body, std::size_t chunk = 1,
                           unsigned threads = 0) {
   chunk = std::max<std::size_t>(1, chunk);
   const std::size_t chunks = (n + chunk - 1) / chunk;
+  if (threads == 0) threads = hardware_threads();
   std::atomic<std::size_t> next{0};
   parallel_for(
-      std::min<std::size_t>(chunks, threads == 0 ? hardware_threads() : threads),
+      std::min<std::size_t>(chunks, threads),
       [&](std::size_t, std::size_t) {
         for (std::size_t c; (c = next.fetch_add(1, std::memory_order_relaxed)) < chunks;)
           body(c * chunk, std::min(n, (c + 1) * chunk));

@@ -152,7 +152,7 @@ int Sweep::legalize(int a) {
 
 Triangulation Sweep::run(const std::string& name) {
   const int n = static_cast<int>(n_);
-  if (n < 3) invalid(name, "needs at least 3 distinct points, got " + std::to_string(n));
+  if (n < 3) invalid(name, "needs at least 3 distinct points, got " + format_number(n));
 
   double minx = px(0), maxx = px(0), miny = py(0), maxy = py(0);
   for (int i = 1; i < n; ++i) {
@@ -242,7 +242,7 @@ Triangulation Sweep::run(const std::string& name) {
     }
     // Unreachable with distinct snapped points: the sweep order puts every new point outside
     // the current hull. Fail loudly rather than drop a measurement.
-    if (e == -1) invalid(name, "internal triangulation error: point " + std::to_string(i) +
+    if (e == -1) invalid(name, "internal triangulation error: point " + format_number(i) +
                                    " sees no hull edge");
 
     int t = add_triangle(e, i, hull_next_[e], -1, -1, hull_tri_[e]);
@@ -308,7 +308,7 @@ Snapped snap_points(const Eigen::Ref<const Points2>& xy) {
 }  // namespace
 
 Triangulation delaunay(const Eigen::Ref<const Points2>& xy, const std::string& name) {
-  if (xy.rows() < 3) invalid(name, "needs at least 3 points, got " + std::to_string(xy.rows()));
+  if (xy.rows() < 3) invalid(name, "needs at least 3 points, got " + format_number(xy.rows()));
   require_finite(xy, name);
   const Snapped s = snap_points(xy);
   {

@@ -17,7 +17,7 @@ void check_grid(const Eigen::Ref<const Eigen::VectorXd>& g, const std::string& n
   require_finite(g, name);
   for (Eigen::Index i = 1; i < g.size(); ++i)
     if (!(g[i] > g[i - 1]))
-      invalid(name, "must be strictly increasing (element " + std::to_string(i) + " is not)");
+      invalid(name, "must be strictly increasing (element " + format_number(i) + " is not)");
 }
 
 Points2 as_points2(const Eigen::Ref<const RowMatrixX>& xy) { return Points2(xy); }
@@ -305,19 +305,18 @@ struct Prepared {
 Prepared prepare(const Eigen::Ref<const RowMatrixX>& xy,
                  const Eigen::Ref<const Eigen::VectorXd>& values) {
   if (xy.cols() != 2)
-    invalid("xy", "must have shape (N, 2), got (" + std::to_string(xy.rows()) + ", " +
-                      std::to_string(xy.cols()) + ")");
-  if (xy.rows() < 3) invalid("xy", "needs at least 3 samples, got " + std::to_string(xy.rows()));
+    invalid("xy", "must have shape (N, 2), got (" + format_number(xy.rows()) + ", " +
+                      format_number(xy.cols()) + ")");
+  if (xy.rows() < 3) invalid("xy", "needs at least 3 samples, got " + format_number(xy.rows()));
   if (values.size() != xy.rows())
-    invalid("values", "must have one value per sample: " + std::to_string(xy.rows()) +
-                          " expected, got " + std::to_string(values.size()));
+    invalid("values", "must have one value per sample: " + format_number(xy.rows()) +
+                          " expected, got " + format_number(values.size()));
   require_finite(xy, "xy");
   require_finite(values, "values");
   Prepared p;
   p.merged = merge_duplicates(as_points2(xy), values);
   if (p.merged.xy.rows() < 3)
-    invalid("xy", "needs at least 3 distinct samples, got " +
-                      std::to_string(p.merged.xy.rows()));
+    invalid("xy", "needs at least 3 distinct samples, got " + format_number(p.merged.xy.rows()));
   p.tri = delaunay(p.merged.xy, "xy");
   return p;
 }
@@ -398,9 +397,14 @@ double empty_circle_p95(const Points2& p, const Triangulation& tri) {
 }  // namespace
 
 InterpolationMethod parse_interpolation_method(const std::string& name) {
-  if (name == "linear") return InterpolationMethod::Linear;
-  if (name == "mls") return InterpolationMethod::Mls;
-  invalid("method", "unknown interpolation method '" + name + "' (expected 'linear' or 'mls')");
+  return parse_enum(kInterpolationMethods, name, "method");
+}
+
+void InterpolationOptions::validate() const {
+  require_enum(method, kInterpolationMethods, "method");
+  if (radius != 0.0) require_positive_finite(radius, "radius");
+  require_at_least(threads, 0, "threads");
+  require_non_negative_finite(pool_fraction, "pool_fraction");
 }
 
 double default_mls_radius(const Eigen::Ref<const RowMatrixX>& xy) {
@@ -414,9 +418,10 @@ RowMatrixX interpolate_grid(const Eigen::Ref<const RowMatrixX>& xy,
                             const Eigen::Ref<const Eigen::VectorXd>& grid_x,
                             const Eigen::Ref<const Eigen::VectorXd>& grid_y,
                             const InterpolationOptions& options) {
+  options.validate();
   check_grid(grid_x, "grid_x");
   check_grid(grid_y, "grid_y");
-  if (options.radius != 0.0) require_positive_finite(options.radius, "radius");
+  const auto threads = static_cast<unsigned>(options.threads);
   const Prepared p = prepare(xy, values);
   const Points2& pts = p.merged.xy;
 
@@ -424,7 +429,7 @@ RowMatrixX interpolate_grid(const Eigen::Ref<const RowMatrixX>& xy,
   Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> inside =
       Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>::Constant(
           grid_y.size(), grid_x.size(), false);
-  rasterize_linear(pts, p.merged.values, p.tri, grid_x, grid_y, out, inside, options.threads);
+  rasterize_linear(pts, p.merged.values, p.tri, grid_x, grid_y, out, inside, threads);
   if (options.method == InterpolationMethod::Linear) return out;
 
   const double radius = options.radius > 0 ? options.radius : 4.0 * empty_circle_p95(pts, p.tri);
@@ -445,7 +450,7 @@ RowMatrixX interpolate_grid(const Eigen::Ref<const RowMatrixX>& xy,
               if (inside(i, j)) out(i, j) = lanes[j - j0];
           }
       },
-      2, options.threads);
+      2, threads);
   return out;
 }
 

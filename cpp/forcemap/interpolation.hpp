@@ -17,15 +17,27 @@ enum class InterpolationMethod {
   Mls,
 };
 
+inline constexpr EnumName<InterpolationMethod> kInterpolationMethods[] = {
+    {InterpolationMethod::Linear, "linear"},
+    {InterpolationMethod::Mls, "mls"},
+};
+
+// "linear" or "mls"; anything else throws std::invalid_argument naming `method`.
 InterpolationMethod parse_interpolation_method(const std::string& name);
 
+// How interpolate_grid works; the defaults here are the only ones (the Python wrapper and the
+// binding read them from this struct).
 struct InterpolationOptions {
   InterpolationMethod method = InterpolationMethod::Linear;
-  double fill = std::numeric_limits<double>::quiet_NaN();  // outside the convex hull
-  double radius = 0.0;  // MLS support radius (m); 0 picks default_mls_radius()
-  unsigned threads = 0; // 0: all hardware threads
+  double fill = std::numeric_limits<double>::quiet_NaN();  // outside the convex hull; any value
+  double radius = 0.0;  // MLS support radius (m), finite; 0 picks default_mls_radius()
+  int threads = 0;      // >= 0; 0: hardware_threads(). The result does not depend on it.
   // MLS samples are pooled into cells of pool_fraction * radius first; 0 evaluates the exact sum.
   double pool_fraction = 1.0 / 16.0;
+
+  // Throws std::invalid_argument naming the first bad field, as Ceres's Solver::Options::IsValid
+  // reports one; interpolate_grid calls it first.
+  void validate() const;
 };
 
 // Interpolates the samples (xy: N×2, values: N) at the grid nodes (grid_x[j], grid_y[i]);

@@ -13,7 +13,7 @@ KdTree::KdTree(const Eigen::Ref<const RowMatrixX>& points, Index leaf_size)
   if (d_ == 0) invalid("points", "has 0 columns");
   if (n_ > std::numeric_limits<std::int32_t>::max())
     invalid("points", "has more than 2^31 - 1 rows");
-  if (leaf_size < 1) invalid("leaf_size", "must be >= 1, got " + std::to_string(leaf_size));
+  require_at_least(leaf_size, 1, "leaf_size");
   require_finite(points, "points");
 
   std::vector<Index> perm(static_cast<std::size_t>(n_));
@@ -74,7 +74,7 @@ std::int32_t KdTree::build(Index begin, Index end, const Eigen::Ref<const RowMat
 
 void KdTree::radius_search(const double* query, double radius, std::vector<Index>& out,
                            std::vector<double>* dist2) const {
-  if (!(radius >= 0.0)) invalid("radius", "must be >= 0, got " + std::to_string(radius));
+  if (!(radius >= 0.0)) invalid("radius", "must be >= 0, got " + format_number(radius));
   const double r2 = radius * radius;
   visit_ball(query, r2, [&](Index b, Index e, bool inside) {
     for (Index p = b; p < e; ++p) {
@@ -106,7 +106,7 @@ KdTree::Index KdTree::nearest(const double* query, double* dist2) const {
 
 void KdTree::k_nearest(const double* query, Index k, std::vector<Index>& indices,
                        std::vector<double>* dist2) const {
-  if (k < 1) invalid("k", "must be >= 1, got " + std::to_string(k));
+  require_at_least(k, 1, "k");
   k = std::min(k, n_);
   // A max-heap of the k best (squared distance, original index) pairs found so far.
   std::vector<std::pair<double, Index>> heap;

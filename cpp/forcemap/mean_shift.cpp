@@ -4,7 +4,6 @@
 #include <cfloat>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <numeric>
@@ -195,13 +194,6 @@ SeedState climb(const KdTree& tree, double* mean, double h, int max_iter, double
   }
 }
 
-// %g, not std::to_string: that prints 1e-300 as "0.000000".
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
-
 void require_points(const Eigen::Ref<const RowMatrixX>& points) {
   if (points.rows() == 0) invalid("points", "is empty (0 rows)");
   if (points.cols() == 0) invalid("points", "has 0 columns");
@@ -225,40 +217,43 @@ double exp_nonpositive(double x) { return exp_core(x < -708.0 ? -708.0 : x); }
 }  // namespace detail
 
 MeanShiftKernel parse_mean_shift_kernel(const std::string& name) {
-  if (name == "gaussian") return MeanShiftKernel::Gaussian;
-  if (name == "flat") return MeanShiftKernel::Flat;
-  invalid("kernel", "must be \"gaussian\" or \"flat\", got \"" + name + "\"");
+  return parse_enum(kMeanShiftKernels, name, "kernel");
+}
+
+void MeanShiftOptions::validate() const {
+  require_enum(kernel, kMeanShiftKernels, "kernel");
+  require_at_least(max_iter, 0, "max_iter");
+  require_non_negative_finite(tol, "tol");
+  require_at_least(threads, 0, "threads");
 }
 
 MeanShiftResult mean_shift(const Eigen::Ref<const RowMatrixX>& points, double bandwidth,
-                           MeanShiftKernel kernel, const Eigen::Ref<const RowMatrixX>& seeds,
-                           int max_iter, double tol, unsigned threads) {
+                           const Eigen::Ref<const RowMatrixX>& seeds,
+                           const MeanShiftOptions& options) {
+  options.validate();
   require_points(points);
   require_positive_finite(bandwidth, "bandwidth");
   // The kernel works with (3 h)^2 and 1 / (2 h^2): both must stay finite and non-zero.
   if (!(bandwidth * bandwidth >= DBL_MIN) || !std::isfinite(9.0 * bandwidth * bandwidth))
-    invalid("bandwidth",
-            "is too small or too large for its square to be representable, got " + num(bandwidth));
-  if (kernel != MeanShiftKernel::Gaussian && kernel != MeanShiftKernel::Flat)
-    invalid("kernel", "is not a MeanShiftKernel value");
+    invalid("bandwidth", "is too small or too large for its square to be representable, got " +
+                             format_number(bandwidth));
   const Index n = points.rows(), d = points.cols();
   if (seeds.rows() == 0) invalid("seeds", "is empty (0 rows)");
   if (seeds.cols() != d)
-    invalid("seeds", "must have as many columns as points (" + std::to_string(d) + "), got " +
-                         std::to_string(seeds.cols()));
+    invalid("seeds", "must have as many columns as points (" + format_number(d) + "), got " +
+                         format_number(seeds.cols()));
   if (seeds.rows() > std::numeric_limits<int>::max())
     invalid("seeds", "has more than 2^31 - 1 rows");
   require_finite(seeds, "seeds");
-  if (max_iter < 0) invalid("max_iter", "must be >= 0, got " + std::to_string(max_iter));
-  if (!std::isfinite(tol) || tol < 0.0)
-    invalid("tol", "must be a finite number >= 0, got " + num(tol));
+  const int max_iter = options.max_iter;
+  const auto threads = static_cast<unsigned>(options.threads);
 
-  const bool gaussian = kernel == MeanShiftKernel::Gaussian;
+  const bool gaussian = options.kernel == MeanShiftKernel::Gaussian;
   // Small leaves prune the flat kernel's ball well; the Gaussian reach (3 h) covers most of the
   // data, where whole subtrees are swallowed at once and small leaves only add traversal.
   const KdTree tree(points, gaussian ? 32 : 16);
   const Index s_count = seeds.rows();
-  const double thresh = tol * bandwidth;
+  const double thresh = options.tol * bandwidth;
 
   RowMatrixX modes = seeds;
   std::vector<SeedState> states(static_cast<std::size_t>(s_count));
@@ -353,8 +348,7 @@ RowMatrixX bin_seeds(const Eigen::Ref<const RowMatrixX>& points, double bin_size
                      int min_bin_freq) {
   require_points(points);
   require_positive_finite(bin_size, "bin_size");
-  if (min_bin_freq < 1)
-    invalid("min_bin_freq", "must be >= 1, got " + std::to_string(min_bin_freq));
+  require_at_least(min_bin_freq, 1, "min_bin_freq");
   const Index n = points.rows(), d = points.cols();
   // nearbyint rounds half to even in the default mode, like numpy.round.
   RowMatrixX keys(n, d);
@@ -378,7 +372,7 @@ RowMatrixX bin_seeds(const Eigen::Ref<const RowMatrixX>& points, double bin_size
     g = e;
   }
   if (firsts.empty())
-    invalid("min_bin_freq", "no bin holds " + std::to_string(min_bin_freq) + " or more points");
+    invalid("min_bin_freq", "no bin holds " + format_number(min_bin_freq) + " or more points");
   if (static_cast<Index>(firsts.size()) == n) return points;
   std::sort(firsts.begin(), firsts.end());
   // scikit-learn builds its bin seeds in float32 (key and bin_size rounded, product in float32).

@@ -14,8 +14,27 @@ namespace rmis::forcemap {
 
 enum class MeanShiftKernel { Gaussian, Flat };
 
+inline constexpr EnumName<MeanShiftKernel> kMeanShiftKernels[] = {
+    {MeanShiftKernel::Gaussian, "gaussian"},
+    {MeanShiftKernel::Flat, "flat"},
+};
+
 // "gaussian" or "flat"; anything else throws std::invalid_argument naming `kernel`.
 MeanShiftKernel parse_mean_shift_kernel(const std::string& name);
+
+// How mean_shift climbs (the bandwidth is part of the data's scale, so an argument of its own).
+// The defaults here are the only ones: the binding and the Python wrapper read them from it.
+struct MeanShiftOptions {
+  MeanShiftKernel kernel = MeanShiftKernel::Gaussian;
+  // Each seed climbs until its shift is <= tol * h or it has completed max_iter iterations
+  // (scikit-learn's rule, so up to max_iter + 1 means). max_iter >= 0; tol finite, >= 0.
+  int max_iter = 300;
+  double tol = 1e-3;
+  int threads = 0;  // >= 0; 0: hardware_threads(). The result does not depend on it.
+
+  // Throws std::invalid_argument naming the first bad field; mean_shift calls it first.
+  void validate() const;
+};
 
 struct MeanShiftResult {
   RowMatrixX centers;                        // (K, d) merged modes, by decreasing intensity
@@ -28,15 +47,13 @@ struct MeanShiftResult {
                                                      // max_iter, not dropped (empty neighbourhood)
 };
 
-// points (N, d) and seeds (S, d): N, S >= 1, finite. bandwidth h > 0. Each seed climbs until its
-// shift is <= tol * h or it has completed max_iter iterations (max_iter >= 0, tol >= 0); a seed
-// whose neighbourhood (d <= h flat, d <= 3 h Gaussian) becomes empty is dropped. Modes equal to the
-// last bit are one candidate; candidates sorted by (intensity, coordinates) descending are kept
-// greedily, each kept one removing the others within h. threads = 0: all hardware threads; the
-// result does not depend on the thread count.
+// points (N, d) and seeds (S, d): N, S >= 1, finite. bandwidth h > 0. Each seed climbs as
+// options say; a seed whose neighbourhood (d <= h flat, d <= 3 h Gaussian) becomes empty is
+// dropped. Modes equal to the last bit are one candidate; candidates sorted by (intensity,
+// coordinates) descending are kept greedily, each kept one removing the others within h.
 MeanShiftResult mean_shift(const Eigen::Ref<const RowMatrixX>& points, double bandwidth,
-                           MeanShiftKernel kernel, const Eigen::Ref<const RowMatrixX>& seeds,
-                           int max_iter = 300, double tol = 1e-3, unsigned threads = 0);
+                           const Eigen::Ref<const RowMatrixX>& seeds,
+                           const MeanShiftOptions& options = {});
 
 // scikit-learn's bin seeding: each point goes to the grid cell round(x / bin_size) (half to even);
 // cells holding >= min_bin_freq points, in order of first appearance, give seeds cell * bin_size,

@@ -8,6 +8,8 @@ function(rmis_gtest name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
+rmis_gtest(validate_test rmis_common)
+rmis_gtest(parallel_test rmis_common)
 rmis_gtest(delaunay_test rmis_forcemap)
 rmis_gtest(interpolation_test rmis_forcemap)
 rmis_gtest(kdtree_test rmis_forcemap)

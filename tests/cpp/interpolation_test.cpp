@@ -240,4 +240,32 @@ TEST(Interpolation, RejectsBadInputNamingTheArgument) {
   o.radius = -1.0;
   expect_invalid([&] { interpolate_grid(s.xy, s.v, g, g, o); }, "radius");
   expect_invalid([&] { rmis::forcemap::parse_interpolation_method("cubic"); }, "method");
+  o = InterpolationOptions{};
+  o.threads = -1;
+  expect_invalid([&] { interpolate_grid(s.xy, s.v, g, g, o); }, "threads");
+}
+
+TEST(InterpolationOptions, DefaultsAreValidAndBadFieldsAreNamed) {
+  const InterpolationOptions defaults;
+  EXPECT_EQ(defaults.method, InterpolationMethod::Linear);
+  EXPECT_TRUE(std::isnan(defaults.fill));
+  EXPECT_EQ(defaults.radius, 0.0);
+  EXPECT_EQ(defaults.threads, 0);
+  EXPECT_EQ(defaults.pool_fraction, 1.0 / 16.0);
+  defaults.validate();
+  EXPECT_EQ(rmis::forcemap::parse_interpolation_method("mls"), InterpolationMethod::Mls);
+  auto bad = [](auto change) {
+    InterpolationOptions o;
+    change(o);
+    return o;
+  };
+  bad([](auto& o) { o.fill = INFINITY; }).validate();  // fill may be anything
+  for (double r : {-1.0, double(NAN), double(INFINITY)})
+    expect_invalid([&] { bad([&](auto& o) { o.radius = r; }).validate(); }, "radius");
+  expect_invalid([&] { bad([](auto& o) { o.pool_fraction = -0.5; }).validate(); },
+                 "pool_fraction");
+  expect_invalid([&] { bad([](auto& o) { o.threads = -1; }).validate(); }, "threads");
+  expect_invalid(
+      [&] { bad([](auto& o) { o.method = static_cast<InterpolationMethod>(5); }).validate(); },
+      "method");
 }

@@ -52,13 +52,25 @@ RowMatrixX random_blobs(Index n, unsigned seed) {
   return p;
 }
 
+// mean_shift with its options spelled out positionally, as most tests vary one or two of them.
+MeanShiftResult shift(const RowMatrixX& points, double bandwidth, MeanShiftKernel kernel,
+                      const RowMatrixX& seeds, int max_iter = 300, double tol = 1e-3,
+                      int threads = 0) {
+  MeanShiftOptions o;
+  o.kernel = kernel;
+  o.max_iter = max_iter;
+  o.tol = tol;
+  o.threads = threads;
+  return mean_shift(points, bandwidth, seeds, o);
+}
+
 using rmis::test::expect_throws_naming;
 
 TEST(MeanShift, FlatHandCheckedOneDimensional) {
   // h = 1.5. Seed 0: {0,1} -> 0.5; {0,1,2} (2 is at exactly 1.5: included) -> 1; shift 0.
   // Seeds 10, 11: {10,11} -> 10.5.
   const RowMatrixX p = col({0, 1, 2, 10, 11});
-  const MeanShiftResult r = mean_shift(p, 1.5, MeanShiftKernel::Flat, p, 300, 1e-3, 1);
+  const MeanShiftResult r = shift(p, 1.5, MeanShiftKernel::Flat, p, 300, 1e-3, 1);
   ASSERT_EQ(r.centers.rows(), 2);
   EXPECT_EQ(r.centers(0, 0), 1.0);
   EXPECT_EQ(r.centers(1, 0), 10.5);
@@ -73,35 +85,35 @@ TEST(MeanShift, FlatHandCheckedOneDimensional) {
 TEST(MeanShift, MaxIterCountsCompletedIterationsLikeScikitLearn) {
   const RowMatrixX p = col({0, 1, 2, 10, 11});
   // max_iter = 0: one mean is still taken (0 -> 0.5), then the loop stops unconverged.
-  MeanShiftResult r = mean_shift(p, 1.5, MeanShiftKernel::Flat, col({0}), 0, 1e-3, 1);
+  MeanShiftResult r = shift(p, 1.5, MeanShiftKernel::Flat, col({0}), 0, 1e-3, 1);
   ASSERT_EQ(r.centers.rows(), 1);
   EXPECT_EQ(r.centers(0, 0), 0.5);
   EXPECT_FALSE(r.converged[0]);
   EXPECT_EQ(r.n_iter[0], 0);
-  r = mean_shift(p, 1.5, MeanShiftKernel::Flat, col({0}), 1, 1e-3, 1);
+  r = shift(p, 1.5, MeanShiftKernel::Flat, col({0}), 1, 1e-3, 1);
   EXPECT_EQ(r.centers(0, 0), 1.0);
   EXPECT_EQ(r.n_iter[0], 1);
   // A huge tol stops after the first mean.
-  r = mean_shift(p, 1.5, MeanShiftKernel::Flat, col({0}), 300, 1.0, 1);
+  r = shift(p, 1.5, MeanShiftKernel::Flat, col({0}), 300, 1.0, 1);
   EXPECT_EQ(r.centers(0, 0), 0.5);
   EXPECT_TRUE(r.converged[0]);
 }
 
 TEST(MeanShift, SeedWithNoNeighbourIsDropped) {
   const RowMatrixX p = col({0, 1, 2, 10, 11});
-  const MeanShiftResult r = mean_shift(p, 1.5, MeanShiftKernel::Flat, col({100, 10}), 300, 1e-3, 1);
+  const MeanShiftResult r = shift(p, 1.5, MeanShiftKernel::Flat, col({100, 10}), 300, 1e-3, 1);
   ASSERT_EQ(r.centers.rows(), 1);
   EXPECT_EQ(r.centers(0, 0), 10.5);
   EXPECT_FALSE(r.converged[0]);
   EXPECT_TRUE(r.converged[1]);
   EXPECT_EQ(r.counts[0], 5);  // every point is labelled, orphans to the nearest centre
   expect_throws_naming(
-      [&] { mean_shift(p, 1.5, MeanShiftKernel::Flat, col({100, -50}), 300, 1e-3, 1); }, "seeds");
+      [&] { shift(p, 1.5, MeanShiftKernel::Flat, col({100, -50}), 300, 1e-3, 1); }, "seeds");
 }
 
 TEST(MeanShift, EqualIntensityOrdersByLargerCoordinatesFirst) {
   const RowMatrixX p = col({0, 3});
-  const MeanShiftResult r = mean_shift(p, 1.0, MeanShiftKernel::Flat, p, 300, 1e-3, 1);
+  const MeanShiftResult r = shift(p, 1.0, MeanShiftKernel::Flat, p, 300, 1e-3, 1);
   ASSERT_EQ(r.centers.rows(), 2);
   EXPECT_EQ(r.centers(0, 0), 3.0);
   EXPECT_EQ(r.centers(1, 0), 0.0);
@@ -111,11 +123,11 @@ TEST(MeanShift, EqualIntensityOrdersByLargerCoordinatesFirst) {
 TEST(MeanShift, NearbyModesMergeIntoTheMoreIntense) {
   // Candidates within h of each other: the more intense one stays, whatever the seed order.
   const RowMatrixX p = col({-0.1, 0, 0.1, 1.85, 1.95});
-  const MeanShiftResult r = mean_shift(p, 1.0, MeanShiftKernel::Flat, p, 300, 1e-3, 1);
+  const MeanShiftResult r = shift(p, 1.0, MeanShiftKernel::Flat, p, 300, 1e-3, 1);
   ASSERT_EQ(r.centers.rows(), 2);  // with h = 1 they are separate
   // h = 2, one step: seed 1.95 sees 4 points (mean 0.975), seed 0 all 5 (mean 0.76); 0.76
   // is kept though it comes second, and 0.975, within h of it, is removed.
-  const MeanShiftResult m = mean_shift(p, 2.0, MeanShiftKernel::Flat, col({1.95, 0}), 0, 1e-3, 1);
+  const MeanShiftResult m = shift(p, 2.0, MeanShiftKernel::Flat, col({1.95, 0}), 0, 1e-3, 1);
   ASSERT_EQ(m.centers.rows(), 1);
   EXPECT_NEAR(m.centers(0, 0), (-0.1 + 0 + 0.1 + 1.85 + 1.95) / 5, 1e-12);
   EXPECT_EQ(m.intensity[0], 5.0);
@@ -125,11 +137,11 @@ TEST(MeanShift, NearbyModesMergeIntoTheMoreIntense) {
 TEST(MeanShift, GaussianWeightsAreTruncatedAtThreeBandwidths) {
   const double w = std::exp(-4.5);
   // A point at exactly 3 h is in (<=): the first mean from 0 is 3 w / (1 + w).
-  MeanShiftResult r = mean_shift(col({0, 3}), 1.0, MeanShiftKernel::Gaussian, col({0}), 0, 1e-3, 1);
+  MeanShiftResult r = shift(col({0, 3}), 1.0, MeanShiftKernel::Gaussian, col({0}), 0, 1e-3, 1);
   EXPECT_NEAR(r.centers(0, 0), 3 * w / (1 + w), 1e-15);
   EXPECT_NEAR(r.intensity[0], 1 + w, 1e-15);
   // Just beyond 3 h it has no pull at all.
-  r = mean_shift(col({0, 3.0001}), 1.0, MeanShiftKernel::Gaussian, col({0}), 300, 1e-3, 1);
+  r = shift(col({0, 3.0001}), 1.0, MeanShiftKernel::Gaussian, col({0}), 300, 1e-3, 1);
   EXPECT_EQ(r.centers(0, 0), 0.0);
   EXPECT_TRUE(r.converged[0]);
 }
@@ -140,7 +152,7 @@ TEST(MeanShift, GaussianFindsTheDiscCentres) {
   const double h = 1.5;
   for (const bool bins : {true, false}) {
     const RowMatrixX seeds = bins ? bin_seeds(p, h, 1) : p;
-    const MeanShiftResult r = mean_shift(p, h, MeanShiftKernel::Gaussian, seeds, 300, 1e-4, 0);
+    const MeanShiftResult r = shift(p, h, MeanShiftKernel::Gaussian, seeds, 300, 1e-4, 0);
     ASSERT_EQ(r.centers.rows(), 3);
     int found = 0;
     for (const auto& ci : c)
@@ -156,9 +168,9 @@ TEST(MeanShift, SameAnswerForEveryThreadCount) {
   const RowMatrixX p = random_blobs(3000, 11u);
   for (const auto kernel : {MeanShiftKernel::Flat, MeanShiftKernel::Gaussian}) {
     const RowMatrixX seeds = bin_seeds(p, 0.5, 1);
-    const MeanShiftResult a = mean_shift(p, 1.0, kernel, seeds, 300, 1e-3, 1);
-    for (unsigned t : {2u, 3u, 8u, 0u}) {
-      const MeanShiftResult b = mean_shift(p, 1.0, kernel, seeds, 300, 1e-3, t);
+    const MeanShiftResult a = shift(p, 1.0, kernel, seeds, 300, 1e-3, 1);
+    for (int t : {2, 3, 8, 0}) {
+      const MeanShiftResult b = shift(p, 1.0, kernel, seeds, 300, 1e-3, t);
       EXPECT_EQ(a.centers, b.centers) << t;  // bitwise
       EXPECT_EQ(a.intensity, b.intensity);
       EXPECT_EQ(a.labels, b.labels);
@@ -171,7 +183,7 @@ TEST(MeanShift, SameAnswerForEveryThreadCount) {
 
 TEST(MeanShift, LabelsAreNearestCentreAndCountsAddUp) {
   const RowMatrixX p = random_blobs(1500, 4u);
-  const MeanShiftResult r = mean_shift(p, 0.8, MeanShiftKernel::Flat, p, 300, 1e-3, 0);
+  const MeanShiftResult r = shift(p, 0.8, MeanShiftKernel::Flat, p, 300, 1e-3, 0);
   ASSERT_GE(r.centers.rows(), 3);
   Eigen::VectorXi counts = Eigen::VectorXi::Zero(r.centers.rows());
   for (Index i = 0; i < p.rows(); ++i) {
@@ -218,32 +230,58 @@ TEST(BinSeeds, RoundsHalfToEvenKeepsFirstAppearanceOrderAndFrequency) {
 TEST(MeanShift, BadInputThrowsNamingTheArgument) {
   const RowMatrixX p = random_blobs(20, 1u);
   const auto F = MeanShiftKernel::Flat;
-  expect_throws_naming([&] { mean_shift(RowMatrixX(0, 2), 1.0, F, p, 300, 1e-3); }, "points");
-  expect_throws_naming([&] { mean_shift(RowMatrixX(3, 0), 1.0, F, RowMatrixX(3, 0)); }, "points");
+  expect_throws_naming([&] { shift(RowMatrixX(0, 2), 1.0, F, p, 300, 1e-3); }, "points");
+  expect_throws_naming([&] { shift(RowMatrixX(3, 0), 1.0, F, RowMatrixX(3, 0)); }, "points");
   for (double bad : {std::numeric_limits<double>::quiet_NaN(),
                      std::numeric_limits<double>::infinity()}) {
     RowMatrixX q = p;
     q(3, 1) = bad;
-    expect_throws_naming([&] { mean_shift(q, 1.0, F, p); }, "points");
-    expect_throws_naming([&] { mean_shift(p, 1.0, F, q); }, "seeds");
-    expect_throws_naming([&] { mean_shift(p, bad, F, p); }, "bandwidth");
-    expect_throws_naming([&] { mean_shift(p, 1.0, F, p, 300, bad); }, "tol");
+    expect_throws_naming([&] { shift(q, 1.0, F, p); }, "points");
+    expect_throws_naming([&] { shift(p, 1.0, F, q); }, "seeds");
+    expect_throws_naming([&] { shift(p, bad, F, p); }, "bandwidth");
+    expect_throws_naming([&] { shift(p, 1.0, F, p, 300, bad); }, "tol");
     expect_throws_naming([&] { bin_seeds(q, 1.0); }, "points");
     expect_throws_naming([&] { bin_seeds(p, bad); }, "bin_size");
   }
   for (double bad : {0.0, -1.0, 1e-300, 1e300})
-    expect_throws_naming([&] { mean_shift(p, bad, F, p); }, "bandwidth");
-  expect_throws_naming([&] { mean_shift(p, 1.0, F, RowMatrixX(0, 2)); }, "seeds");
-  expect_throws_naming([&] { mean_shift(p, 1.0, F, RowMatrixX::Zero(4, 3)); }, "seeds");
-  expect_throws_naming([&] { mean_shift(p, 1.0, F, p, -1); }, "max_iter");
-  expect_throws_naming([&] { mean_shift(p, 1.0, F, p, 300, -1e-3); }, "tol");
-  expect_throws_naming([&] { mean_shift(p, 1.0, static_cast<MeanShiftKernel>(7), p); }, "kernel");
+    expect_throws_naming([&] { shift(p, bad, F, p); }, "bandwidth");
+  expect_throws_naming([&] { shift(p, 1.0, F, RowMatrixX(0, 2)); }, "seeds");
+  expect_throws_naming([&] { shift(p, 1.0, F, RowMatrixX::Zero(4, 3)); }, "seeds");
+  expect_throws_naming([&] { shift(p, 1.0, F, p, -1); }, "max_iter");
+  expect_throws_naming([&] { shift(p, 1.0, F, p, 300, -1e-3); }, "tol");
+  expect_throws_naming([&] { shift(p, 1.0, static_cast<MeanShiftKernel>(7), p); }, "kernel");
   expect_throws_naming([&] { parse_mean_shift_kernel("epanechnikov"); }, "kernel");
   expect_throws_naming([&] { bin_seeds(p, 0.0); }, "bin_size");
   expect_throws_naming([&] { bin_seeds(p, 1.0, 0); }, "min_bin_freq");
   expect_throws_naming([&] { bin_seeds(col({1e300}), 1e-300); }, "bin_size");
+  expect_throws_naming([&] { shift(p, 1.0, F, p, 300, 1e-3, -1); }, "threads");
   EXPECT_EQ(parse_mean_shift_kernel("gaussian"), MeanShiftKernel::Gaussian);
   EXPECT_EQ(parse_mean_shift_kernel("flat"), MeanShiftKernel::Flat);
+}
+
+TEST(MeanShiftOptions, DefaultsAreValidAndBadFieldsAreNamed) {
+  MeanShiftOptions o;
+  EXPECT_EQ(o.kernel, MeanShiftKernel::Gaussian);
+  EXPECT_EQ(o.max_iter, 300);
+  EXPECT_EQ(o.tol, 1e-3);
+  EXPECT_EQ(o.threads, 0);
+  o.validate();
+  const RowMatrixX p = random_blobs(20, 1u);
+  // The default options are what mean_shift uses without any.
+  const MeanShiftResult a = mean_shift(p, 1.0, p), b = mean_shift(p, 1.0, p, o);
+  EXPECT_EQ(a.centers, b.centers);
+  auto bad = [](auto change) {
+    MeanShiftOptions q;
+    change(q);
+    return q;
+  };
+  expect_throws_naming([&] { bad([](auto& q) { q.max_iter = -1; }).validate(); }, "max_iter: ");
+  expect_throws_naming([&] { bad([](auto& q) { q.tol = -1.0; }).validate(); }, "tol: ");
+  expect_throws_naming([&] { bad([](auto& q) { q.tol = INFINITY; }).validate(); }, "tol: ");
+  expect_throws_naming([&] { bad([](auto& q) { q.threads = -2; }).validate(); }, "threads: ");
+  expect_throws_naming(
+      [&] { bad([](auto& q) { q.kernel = static_cast<MeanShiftKernel>(9); }).validate(); },
+      "kernel: ");
 }
 
 TEST(MeanShiftExp, MatchesStdExpToAFewUlp) {

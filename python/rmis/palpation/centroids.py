@@ -7,17 +7,23 @@ rounding, same labels), kept for comparison and as a check of the shared machine
 
 from __future__ import annotations
 
-import operator
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rmis import _core
-from rmis._validate import as_array
+from rmis._validate import as_array, choice, integer, number, positive
+
+_Kernel = _core.forcemap.MeanShiftKernel
+#: The C++ defaults (cpp/forcemap/mean_shift.hpp), the only ones.
+_DEFAULTS = _core.forcemap.MeanShiftOptions()
 
 #: ``"gaussian"``: weights exp(-d²/(2h²)) truncated at d <= 3h (the seed paper's kernel).
 #: ``"flat"``: every point within d <= h weighs 1 (scikit-learn's ``MeanShift``).
-MEAN_SHIFT_KERNELS = ("gaussian", "flat")
+MEAN_SHIFT_KERNELS = tuple(_Kernel.__members__)
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,35 +51,37 @@ class MeanShiftResult:
     n_iter: np.ndarray
     converged: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for value in vars(self).values():
             value.flags.writeable = False
 
 
-_INT_MAX = 2**31 - 1  # the C++ side takes int
+def _c_int(value: Any, name: str) -> int:
+    """An integer for a C++ ``int``: pybind11 refuses a larger one without naming it."""
+    n = integer(value, name)
+    if not -(2**31) <= n < 2**31:
+        raise ValueError(f"{name}: must fit a 32-bit signed integer, got {n}")
+    return n
 
 
-def _as_int(value, name: str) -> int:
-    """An integer that fits the C++ ``int``; lower bounds are checked in C++."""
-    if isinstance(value, bool):
-        raise ValueError(f"{name}: must be an integer, got {value!r}")
-    try:
-        out = operator.index(value)
-    except TypeError:
-        raise ValueError(f"{name}: must be an integer, got {value!r}") from None
-    if not -_INT_MAX <= out <= _INT_MAX:
-        raise ValueError(f"{name}: must be at most {_INT_MAX} in magnitude, got {out}")
-    return out
+# How each numeric MeanShiftOptions field is read from its argument; the ranges are checked by
+# MeanShiftOptions::validate in C++.
+_FIELD_READERS: dict[str, Callable[[Any, str], float]] = {
+    "max_iter": _c_int,
+    "tol": number,
+    "threads": _c_int,
+}
 
 
-def _as_float(value, name: str) -> float:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a number, got {value!r}") from None
+def _options(kernel: str, **fields: Any) -> _core.forcemap.MeanShiftOptions:
+    options = _core.forcemap.MeanShiftOptions()
+    options.kernel = _Kernel.__members__[choice(kernel, "kernel", MEAN_SHIFT_KERNELS)]
+    for name, value in fields.items():
+        setattr(options, name, _FIELD_READERS[name](value, name))
+    return options
 
 
-def bin_seeds(points, bin_size: float, min_bin_freq: int = 1) -> np.ndarray:
+def bin_seeds(points: ArrayLike, bin_size: float, min_bin_freq: int = 1) -> np.ndarray:
     """scikit-learn's ``get_bin_seeds``: the cells ``round(x / bin_size)`` (half to even) that
     hold at least ``min_bin_freq`` points, times ``bin_size``, in order of first appearance; the
     points themselves when every point has a cell of its own. Like scikit-learn, the seeds are
@@ -81,21 +89,21 @@ def bin_seeds(points, bin_size: float, min_bin_freq: int = 1) -> np.ndarray:
     only the same rounding gives the same modes."""
     pts = as_array(points, "points", 2)
     return _core.forcemap.bin_seeds(
-        pts, _as_float(bin_size, "bin_size"), _as_int(min_bin_freq, "min_bin_freq")
+        pts, number(bin_size, "bin_size"), _c_int(min_bin_freq, "min_bin_freq")
     )
 
 
 def mean_shift(
-    points,
+    points: ArrayLike,
     bandwidth: float,
-    kernel: str = "gaussian",
-    seeds=None,
-    max_iter: int = 300,
-    tol: float = 1e-3,
+    kernel: str = _DEFAULTS.kernel.name,
+    seeds: ArrayLike | str | None = None,
+    max_iter: int = _DEFAULTS.max_iter,
+    tol: float = _DEFAULTS.tol,
     *,
     bin_size: float | None = None,
     min_bin_freq: int = 1,
-    threads: int = 0,
+    threads: int = _DEFAULTS.threads,
 ) -> MeanShiftResult:
     """Mean-shift modes of ``points``.
 
@@ -110,45 +118,33 @@ def mean_shift(
     max_iter : iterations per seed before it stops unconverged (scikit-learn's rule: up to
         ``max_iter + 1`` means are taken).
     tol : a seed stops when its shift is <= ``tol`` × bandwidth (scikit-learn fixes 1e-3).
-    threads : worker threads, 0 for all cores; the result does not depend on it.
+    threads : worker threads, 0 for all (``RMIS_NUM_THREADS`` if set, else the CPUs this
+        process may use); the result does not depend on it.
 
     Returns
     -------
     MeanShiftResult
     """
     pts = as_array(points, "points", 2)
-    h = _as_float(bandwidth, "bandwidth")
-    if not isinstance(kernel, str):
-        raise ValueError(f"kernel: must be one of {MEAN_SHIFT_KERNELS}, got {kernel!r}")
-    n_threads = _as_int(threads, "threads")
-    if n_threads < 0:
-        raise ValueError(f"threads: must be >= 0, got {n_threads}")
+    h = number(bandwidth, "bandwidth")
+    options = _options(kernel, threads=threads, max_iter=max_iter, tol=tol)
     if seeds is None:
         seed_arr = pts.copy()  # returned read-only: never freeze the caller's array
     elif isinstance(seeds, str):
         if seeds != "bin":
             raise ValueError(f'seeds: must be None, "bin" or an (S, d) array, got {seeds!r}')
-        if bin_size is None and not (np.isfinite(h) and h > 0):
-            # Checked here so that the error names what the caller passed, not bin_size.
-            raise ValueError(f"bandwidth: must be a positive finite number, got {h!r}")
-        seed_arr = bin_seeds(pts, h if bin_size is None else bin_size, min_bin_freq)
+        # The default bin size is the bandwidth: a bad one is reported as what the caller passed.
+        size = positive(h, "bandwidth") if bin_size is None else bin_size
+        seed_arr = bin_seeds(pts, size, min_bin_freq)
     else:
         seed_arr = np.array(as_array(seeds, "seeds", 2))
-    centers, labels, counts, intensity, n_iter, converged = _core.forcemap.mean_shift(
-        pts,
-        h,
-        seed_arr,
-        kernel=kernel,
-        max_iter=_as_int(max_iter, "max_iter"),
-        tol=_as_float(tol, "tol"),
-        threads=n_threads,
-    )
+    r = _core.forcemap.mean_shift(pts, h, seed_arr, options)
     return MeanShiftResult(
-        centers=centers,
-        labels=labels.astype(np.int64),
-        counts=counts.astype(np.int64),
-        intensity=intensity,
+        centers=r.centers,
+        labels=r.labels.astype(np.int64),
+        counts=r.counts.astype(np.int64),
+        intensity=r.intensity,
         seeds=seed_arr,
-        n_iter=n_iter.astype(np.int64),
-        converged=converged,
+        n_iter=r.n_iter.astype(np.int64),
+        converged=r.converged,
     )

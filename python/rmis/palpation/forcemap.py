@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rmis import _core
-from rmis._validate import as_array
+from rmis._validate import as_array, choice, positive
+
+_Method = _core.forcemap.InterpolationMethod
+#: The C++ defaults (cpp/forcemap/interpolation.hpp), the only ones.
+_DEFAULTS = _core.forcemap.InterpolationOptions()
 
 #: ``"linear"``: barycentric on the Delaunay triangulation, identical to
 #: ``scipy.interpolate.griddata(method="linear")``; exact at every sample, C0 across triangle
@@ -13,16 +18,16 @@ from rmis._validate import as_array
 #: ``"mls"``: moving least squares with a quadratic basis and the compact bell weight
 #: (1 - r²/R²)⁴; C³ and smoothing over the radius R. Use it on noisy force data, for contours
 #: and gradients, and whenever the map feeds a threshold (noise makes linear maps ragged).
-INTERPOLATION_METHODS = ("linear", "mls")
+INTERPOLATION_METHODS = tuple(_Method.__members__)
 
 
 def interpolate_force_map(
-    xy,
-    values,
-    grid_x,
-    grid_y,
-    method: str = "linear",
-    fill: float = np.nan,
+    xy: ArrayLike,
+    values: ArrayLike,
+    grid_x: ArrayLike,
+    grid_y: ArrayLike,
+    method: str = _DEFAULTS.method.name,
+    fill: float = _DEFAULTS.fill,
     radius: float | None = None,
 ) -> np.ndarray:
     """Interpolate scattered samples onto the grid ``grid_x`` × ``grid_y``.
@@ -42,25 +47,24 @@ def interpolate_force_map(
 
     Samples closer than 2⁻²⁶ of the samples' extent are one sample whose value is their mean
     (a sweep that revisits a spot measures it twice). At least 3 non-collinear distinct samples
-    are needed. Bad input raises ``ValueError`` naming the argument.
+    are needed. Bad input raises ``ValueError`` naming the argument; the values are checked in
+    C++, here only what pybind11 cannot name (array dimensions, strings, ``None``).
     """
-    if method not in INTERPOLATION_METHODS:
-        raise ValueError(
-            f"method: unknown interpolation method {method!r}; expected one of "
-            f"{', '.join(map(repr, INTERPOLATION_METHODS))}"
-        )
-    if radius is not None and not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius: must be a positive finite number of metres, got {radius!r}")
-    xy = as_array(xy, "xy", 2, cols=2)
-    values = as_array(values, "values", 1)
-    grid_x = as_array(grid_x, "grid_x", 1)
-    grid_y = as_array(grid_y, "grid_y", 1)
+    options = _core.forcemap.InterpolationOptions()
+    options.method = _Method.__members__[choice(method, "method", INTERPOLATION_METHODS)]
+    options.fill = float(fill)
+    if radius is not None:  # None, not 0, is "the default radius" here: 0 is a mistake
+        options.radius = positive(radius, "radius")
     return _core.forcemap.interpolate_grid(
-        xy, values, grid_x, grid_y, method=method, fill=float(fill), radius=radius or 0.0
+        as_array(xy, "xy", 2, cols=2),
+        as_array(values, "values", 1),
+        as_array(grid_x, "grid_x", 1),
+        as_array(grid_y, "grid_y", 1),
+        options,
     )
 
 
-def default_mls_radius(xy) -> float:
+def default_mls_radius(xy: ArrayLike) -> float:
     """The MLS radius used by default (m): 4 × the 95th percentile of the samples' largest
     empty circles, the circumcircles of the Delaunay triangles centred inside their convex hull.
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
-from rmis.palpation.centroids import MeanShiftResult, bin_seeds, mean_shift
+from rmis import _core
+from rmis.palpation.centroids import MEAN_SHIFT_KERNELS, MeanShiftResult, bin_seeds, mean_shift
 
 sklearn_cluster = pytest.importorskip("sklearn.cluster")
 
@@ -109,6 +112,45 @@ def test_deterministic_whatever_the_thread_count():
         for r in runs[1:]:
             for field in ("centers", "labels", "counts", "intensity", "n_iter", "converged"):
                 np.testing.assert_array_equal(getattr(r, field), getattr(runs[0], field))
+
+
+def test_same_answer_whatever_rmis_num_threads(monkeypatch):
+    pts = blobs(8, 3000, 2, k=5)
+    ref = mean_shift(pts, 0.002, "gaussian", seeds="bin", threads=1)
+    for value in ("1", "2", "5"):
+        monkeypatch.setenv("RMIS_NUM_THREADS", value)
+        r = mean_shift(pts, 0.002, "gaussian", seeds="bin")
+        np.testing.assert_array_equal(r.centers, ref.centers)
+        np.testing.assert_array_equal(r.labels, ref.labels)
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "four", "2.5", "100000"])
+def test_an_invalid_rmis_num_threads_is_an_error_naming_it(monkeypatch, value):
+    monkeypatch.setenv("RMIS_NUM_THREADS", value)
+    with pytest.raises(ValueError, match=r"^RMIS_NUM_THREADS: "):
+        mean_shift(GOOD, 0.004)
+    mean_shift(GOOD, 0.004, threads=1)  # an explicit count does not read it
+
+
+def test_defaults_and_kernels_come_from_the_cpp_options():
+    defaults = _core.forcemap.MeanShiftOptions()
+    params = inspect.signature(mean_shift).parameters
+    assert params["kernel"].default == defaults.kernel.name == "gaussian"
+    assert params["max_iter"].default == defaults.max_iter == 300
+    assert params["tol"].default == defaults.tol == 1e-3
+    assert params["threads"].default == defaults.threads == 0
+    assert MEAN_SHIFT_KERNELS == tuple(_core.forcemap.MeanShiftKernel.__members__)
+    assert repr(defaults) == (
+        "MeanShiftOptions(kernel=MeanShiftKernel.gaussian, max_iter=300, tol=0.001, threads=0)"
+    )
+
+
+def test_the_bound_result_is_a_read_only_record():
+    r = _core.forcemap.mean_shift(GOOD, 0.004, GOOD)
+    assert repr(r).startswith("MeanShiftResult(centers=array(shape=(1, 2), dtype=float64), ")
+    assert not r.centers.flags.writeable
+    with pytest.raises(AttributeError):
+        r.centers = np.zeros((1, 2))
 
 
 def test_result_is_read_only_and_the_input_is_not():

@@ -1,10 +1,13 @@
 """Force-map interpolation: parity with SciPy, smoothness, and errors (rmis.palpation.forcemap)."""
 
+import inspect
+
 import numpy as np
 import pytest
 from scipy.interpolate import griddata
 
-from rmis.palpation import default_mls_radius, interpolate_force_map
+from rmis import _core
+from rmis.palpation import INTERPOLATION_METHODS, default_mls_radius, interpolate_force_map
 from rmis.palpation.fm import GAP_FACTOR
 
 
@@ -142,3 +145,19 @@ def test_bad_input_raises_value_error_naming_the_problem(kwargs, name):
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
         interpolate_force_map(**args)
+
+
+def test_defaults_and_methods_come_from_the_cpp_options():
+    defaults = _core.forcemap.InterpolationOptions()
+    params = inspect.signature(interpolate_force_map).parameters
+    assert params["method"].default == defaults.method.name == "linear"
+    assert np.isnan(params["fill"].default) and np.isnan(defaults.fill)
+    assert INTERPOLATION_METHODS == tuple(_core.forcemap.InterpolationMethod.__members__)
+    assert repr(defaults) == (
+        "InterpolationOptions(method=InterpolationMethod.linear, fill=nan, radius=0.0, "
+        "threads=0, pool_fraction=0.0625)"
+    )
+    bad = _core.forcemap.InterpolationOptions()
+    bad.pool_fraction = -1.0
+    with pytest.raises(ValueError, match=r"^pool_fraction: "):
+        bad.validate()
