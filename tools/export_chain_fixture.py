@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
 """Write tests/cpp/fixtures/ur5e_chain.txt: the UR5e + tool joint table and PyBullet FK samples.
 
-The joint table is what ``rmis.plant.robot.load_chain`` reads from the plant's URDF (the arm in
-``third_party/ur5e/ur5e.urdf`` with the default palpation tool appended), so the C++ gtests build
-the same KDL chain as the Python controller does. The samples are tip (ball centre) poses that
-PyBullet computes for random joint angles; they are composed from PyBullet's own double-precision
-joint model (``getJointInfo``/``getDynamicsInfo``), because ``getLinkState`` rounds its output
-through single precision (about 1e-7 m).
+The joint table is what ``rmis.plant.robot.load_chain`` reads from the plant's URDF (the
+arm in ``third_party/ur5e/ur5e.urdf`` with the default palpation tool appended), so the C++
+gtests build the same KDL chain as the Python controller and plant do. The samples are tip
+(ball centre) poses that PyBullet computes for random joint angles; they are composed from
+PyBullet's own double-precision joint model (``getJointInfo``/``getDynamicsInfo``), because
+``getLinkState`` rounds its output through single precision (about 1e-7 m).
 
     python tools/export_chain_fixture.py [--samples 128] [--seed 0] [--out PATH]
 

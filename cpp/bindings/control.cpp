@@ -6,11 +6,31 @@
 #include "control/admittance.hpp"
 #include "control/kinematics.hpp"
 #include "control/rcm_controller.hpp"
+#include "common/validate.hpp"
 
 namespace py = pybind11;
 using namespace rmis::control;
 
 namespace {
+
+// def_readwrite that also records the field's name, so Python can loop over the fields of the
+// C++ struct (the single table of names and defaults) instead of listing them again.
+template <class T>
+class FieldTable {
+ public:
+  explicit FieldTable(py::class_<T>& cls) : cls_(cls) {}
+  template <class V>
+  FieldTable& field(const char* name, V T::*member) {
+    cls_.def_readwrite(name, member);
+    names_.append(name);
+    return *this;
+  }
+  ~FieldTable() { cls_.attr("FIELDS") = py::tuple(names_); }
+
+ private:
+  py::class_<T>& cls_;
+  py::list names_;
+};
 
 void bind_kinematics(py::module_& m) {
   py::class_<JointSpec>(m, "JointSpec",
@@ -18,15 +38,16 @@ void bind_kinematics(py::module_& m) {
                         "about axis. type: 'revolute', 'continuous' or 'fixed'.")
       .def(py::init([](std::string name, std::string type, const Eigen::Vector3d& xyz,
                        const Eigen::Vector3d& rpy, const Eigen::Vector3d& axis, double lower,
-                       double upper, double velocity) {
-             return JointSpec{std::move(name), std::move(type), xyz, rpy, axis,
-                              lower,           upper,           velocity};
+                       double upper, double velocity, std::string child) {
+             return JointSpec{std::move(name), std::move(type), xyz,      rpy, axis,
+                              lower,           upper,           velocity, std::move(child)};
            }),
            py::arg("name"), py::arg("type"), py::arg("xyz"), py::arg("rpy"),
            py::arg("axis") = Eigen::Vector3d::UnitZ().eval(),
            py::arg("lower") = -std::numeric_limits<double>::infinity(),
            py::arg("upper") = std::numeric_limits<double>::infinity(),
-           py::arg("velocity") = std::numeric_limits<double>::infinity())
+           py::arg("velocity") = std::numeric_limits<double>::infinity(),
+           py::arg("child") = std::string())
       .def_readonly("name", &JointSpec::name)
       .def_readonly("type", &JointSpec::type)
       .def_readonly("xyz", &JointSpec::xyz)
@@ -34,7 +55,20 @@ void bind_kinematics(py::module_& m) {
       .def_readonly("axis", &JointSpec::axis)
       .def_readonly("lower", &JointSpec::lower)
       .def_readonly("upper", &JointSpec::upper)
-      .def_readonly("velocity", &JointSpec::velocity);
+      .def_readonly("velocity", &JointSpec::velocity)
+      .def_readonly("child", &JointSpec::child);
+
+  py::class_<PoseJacobian>(m, "PoseJacobian", "Tip pose (4x4) and its 6 x n Jacobian [v; w].")
+      .def_readonly("pose", &PoseJacobian::pose)
+      .def_readonly("jacobian", &PoseJacobian::jacobian);
+
+  py::class_<IkOptions> ik_options(m, "IkOptions",
+                                   "Kinematics.ik settings: tolerance (m, rad), iterations, λ.");
+  ik_options.def(py::init<>()).def("validate", &IkOptions::validate);
+  FieldTable<IkOptions>(ik_options)
+      .field("tolerance", &IkOptions::tolerance)
+      .field("max_iterations", &IkOptions::max_iterations)
+      .field("damping", &IkOptions::damping);
 
   py::class_<Kinematics>(m, "Kinematics",
                          "KDL chain of the joints (base link to tip link, chain order).")
@@ -44,26 +78,38 @@ void bind_kinematics(py::module_& m) {
       .def_property_readonly("lower", &Kinematics::lower)
       .def_property_readonly("upper", &Kinematics::upper)
       .def_property_readonly("velocity_limit", &Kinematics::velocity_limit)
-      .def("fk", &Kinematics::fk, py::arg("q"), "4x4 tip pose in the base frame.")
       .def(
-          "fk_jacobian",
-          [](const Kinematics& k, const Eigen::Ref<const Eigen::VectorXd>& q) {
-            Pose pose;
-            Jacobian jac;
-            k.fk_jacobian(q, pose, jac);
-            return py::make_tuple(pose, jac);
+          "fk",
+          [](const Kinematics& k, const Eigen::Ref<const Eigen::VectorXd>& q,
+             const std::optional<std::string>& link) { return link ? k.fk(q, *link) : k.fk(q); },
+          py::arg("q"), py::arg("link") = py::none(),
+          "4x4 pose of the tip (or of the frame of `link`) in the base frame.")
+      .def("fk_jacobian",
+           py::overload_cast<const Eigen::Ref<const Eigen::VectorXd>&>(&Kinematics::fk_jacobian,
+                                                                       py::const_),
+           py::arg("q"), "Tip pose and 6 x n geometric Jacobian [v; w] of its origin, base frame.")
+      .def(
+          "ik",
+          [](const Kinematics& k, const Eigen::Ref<const Eigen::VectorXd>& position,
+             const std::optional<Eigen::VectorXd>& axis,
+             const std::optional<Eigen::VectorXd>& q0, const IkOptions& options) {
+            if (!q0) rmis::invalid("q0", "is required: it selects the IK branch");
+            return k.ik(position, axis, *q0, options);
           },
-          py::arg("q"),
-          "(4x4 tip pose, 6 x n geometric Jacobian [v; w] of the tip origin), base frame.");
+          py::arg("position"), py::arg("axis") = py::none(), py::arg("q0") = py::none(),
+          py::arg("options") = IkOptions{},
+          "Joint angles putting the tip at position (base frame) with its z along axis (roll "
+          "free), damped least squares from q0. ValueError naming position if not reached.");
 }
 
 void bind_admittance(py::module_& m) {
-  py::class_<AdmittanceParams>(m, "AdmittanceParams",
-                               "Per-axis M (kg), K (N/m), D (N·s/m; NaN: critically damped).")
-      .def(py::init<>())
-      .def_readwrite("mass", &AdmittanceParams::mass)
-      .def_readwrite("stiffness", &AdmittanceParams::stiffness)
-      .def_readwrite("damping", &AdmittanceParams::damping);
+  py::class_<AdmittanceParams> admittance_params(
+      m, "AdmittanceParams", "Per-axis M (kg), K (N/m), D (N·s/m; NaN: critically damped).");
+  admittance_params.def(py::init<>());
+  FieldTable<AdmittanceParams>(admittance_params)
+      .field("mass", &AdmittanceParams::mass)
+      .field("stiffness", &AdmittanceParams::stiffness)
+      .field("damping", &AdmittanceParams::damping);
 
   py::class_<Admittance>(m, "Admittance",
                          "M ë + D ė + K e = u per axis, zero-order-hold exact at period dt.")
@@ -80,33 +126,51 @@ void bind_admittance(py::module_& m) {
 }
 
 void bind_controller(py::module_& m) {
-  py::class_<ControllerParams>(m, "ControllerParams",
-                               "Controller settings; SI units, base frame. See docs/control.md.")
-      .def(py::init<>())
-      .def_readwrite("dt", &ControllerParams::dt)
-      .def_readwrite("trocar", &ControllerParams::trocar)
-      .def_readwrite("task_rotation", &ControllerParams::task_rotation)
-      .def_readwrite("admittance", &ControllerParams::admittance)
-      .def_readwrite("force_reference", &ControllerParams::force_reference)
-      .def_readwrite("force_limit", &ControllerParams::force_limit)
-      .def_readwrite("hold_fraction", &ControllerParams::hold_fraction)
-      .def_readwrite("release_fraction", &ControllerParams::release_fraction)
-      .def_readwrite("retract_distance", &ControllerParams::retract_distance)
-      .def_readwrite("retract_speed", &ControllerParams::retract_speed)
-      .def_readwrite("max_tip_speed", &ControllerParams::max_tip_speed)
-      .def_readwrite("tip_speed_limit", &ControllerParams::tip_speed_limit)
-      .def_readwrite("rcm_limit", &ControllerParams::rcm_limit)
-      .def_readwrite("max_offset", &ControllerParams::max_offset)
-      .def_readwrite("min_insertion", &ControllerParams::min_insertion)
-      .def_readwrite("max_insertion", &ControllerParams::max_insertion)
-      .def_readwrite("joint_limit_margin", &ControllerParams::joint_limit_margin)
-      .def_readwrite("ik_max_iterations", &ControllerParams::ik_max_iterations)
-      .def_readwrite("ik_tolerance", &ControllerParams::ik_tolerance)
-      .def_readwrite("ik_damping", &ControllerParams::ik_damping);
+  py::class_<ControllerParams> params(
+      m, "ControllerParams",
+      "Controller settings; SI units, base frame. FIELDS lists them; see docs/control.md.");
+  params.def(py::init<>()).def("validate", &ControllerParams::validate,
+                               "ValueError naming the first bad field.");
+  FieldTable<ControllerParams>(params)
+      .field("dt", &ControllerParams::dt)
+      .field("trocar", &ControllerParams::trocar)
+      .field("task_rotation", &ControllerParams::task_rotation)
+      .field("admittance", &ControllerParams::admittance)
+      .field("force_reference", &ControllerParams::force_reference)
+      .field("force_limit", &ControllerParams::force_limit)
+      .field("hold_fraction", &ControllerParams::hold_fraction)
+      .field("release_fraction", &ControllerParams::release_fraction)
+      .field("retract_distance", &ControllerParams::retract_distance)
+      .field("retract_speed", &ControllerParams::retract_speed)
+      .field("max_tip_speed", &ControllerParams::max_tip_speed)
+      .field("tip_speed_limit", &ControllerParams::tip_speed_limit)
+      .field("rcm_limit", &ControllerParams::rcm_limit)
+      .field("max_offset", &ControllerParams::max_offset)
+      .field("min_insertion", &ControllerParams::min_insertion)
+      .field("max_insertion", &ControllerParams::max_insertion)
+      .field("joint_limit_margin", &ControllerParams::joint_limit_margin)
+      .field("ik_max_iterations", &ControllerParams::ik_max_iterations)
+      .field("ik_tolerance", &ControllerParams::ik_tolerance)
+      .field("ik_damping", &ControllerParams::ik_damping);
+
+  // The names are the C++ ones (mode_name, fault_name), so Python compares with the same words.
+  py::enum_<Mode>(m, "Mode", "Controller mode.")
+      .value(mode_name(Mode::Idle), Mode::Idle)
+      .value(mode_name(Mode::Tracking), Mode::Tracking)
+      .value(mode_name(Mode::Retracting), Mode::Retracting)
+      .value(mode_name(Mode::Fault), Mode::Fault);
+  py::enum_<Fault>(m, "Fault", "Why the controller faulted (none: it did not).")
+      .value(fault_name(Fault::None), Fault::None)
+      .value(fault_name(Fault::NonFiniteWrench), Fault::NonFiniteWrench)
+      .value(fault_name(Fault::NonFiniteJoints), Fault::NonFiniteJoints)
+      .value(fault_name(Fault::JointLimit), Fault::JointLimit)
+      .value(fault_name(Fault::TipSpeed), Fault::TipSpeed)
+      .value(fault_name(Fault::Rcm), Fault::Rcm)
+      .value(fault_name(Fault::Ik), Fault::Ik);
 
   py::class_<ControllerState>(m, "ControllerState", "The controller after a step.")
-      .def_property_readonly("mode", [](const ControllerState& s) { return mode_name(s.mode); })
-      .def_property_readonly("fault", [](const ControllerState& s) { return fault_name(s.fault); })
+      .def_readonly("mode", &ControllerState::mode)
+      .def_readonly("fault", &ControllerState::fault)
       .def_readonly("fault_reason", &ControllerState::fault_reason)
       .def_readonly("ticks", &ControllerState::ticks)
       .def_readonly("offset", &ControllerState::offset)

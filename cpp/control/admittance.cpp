@@ -12,13 +12,13 @@ namespace rmis::control {
 Admittance::Admittance(const AdmittanceParams& p, double dt) : dt_(dt) {
   require_positive_finite(dt, "dt");
   for (int k = 0; k < 3; ++k) {
-    const std::string axis = "[" + std::to_string(k) + "]";
+    const std::string axis = "[" + format_number(k) + "]";
     const double m = p.mass[k], kk = p.stiffness[k];
     double d = p.damping[k];
     if (!std::isfinite(m) || !(m > 0.0))
-      invalid("mass" + axis, "must be a positive finite number (kg), got " + std::to_string(m));
+      invalid("mass" + axis, "must be a positive finite number (kg), got " + format_number(m));
     if (!std::isfinite(kk) || kk < 0.0)
-      invalid("stiffness" + axis, "must be a finite number >= 0 (N/m), got " + std::to_string(kk));
+      invalid("stiffness" + axis, "must be a finite number >= 0 (N/m), got " + format_number(kk));
     if (std::isnan(d)) {
       if (!(kk > 0.0))
         invalid("damping" + axis,
@@ -26,7 +26,7 @@ Admittance::Admittance(const AdmittanceParams& p, double dt) : dt_(dt) {
       d = 2.0 * std::sqrt(kk * m);
     }
     if (!std::isfinite(d) || d < 0.0)
-      invalid("damping" + axis, "must be a finite number >= 0 (N·s/m), got " + std::to_string(d));
+      invalid("damping" + axis, "must be a finite number >= 0 (N·s/m), got " + format_number(d));
     if (kk == 0.0 && d == 0.0)
       invalid("damping" + axis, "must be > 0 where the stiffness is 0 (a free mass drifts)");
     damping_[k] = d;

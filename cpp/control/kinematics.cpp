@@ -7,6 +7,9 @@
 #include <kdl/jacobian.hpp>
 #include <kdl/jntarray.hpp>
 
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 
 #include "common/validate.hpp"
@@ -21,7 +24,7 @@ KDL::Frame origin_frame(const JointSpec& j) {
 }
 
 void check_joint(const JointSpec& j, std::size_t i) {
-  const std::string at = "joints[" + std::to_string(i) + "]";
+  const std::string at = "joints[" + format_number(i) + "]";
   if (j.type != "revolute" && j.type != "continuous" && j.type != "fixed") {
     if (j.type == "prismatic") invalid(at + ".type", "prismatic joints are not supported");
     invalid(at + ".type", "expected 'revolute', 'continuous' or 'fixed', got '" + j.type + "'");
@@ -33,7 +36,7 @@ void check_joint(const JointSpec& j, std::size_t i) {
   if (!(j.axis.norm() > 1e-12)) invalid(at + ".axis", "must be a non-zero vector");
   if (std::isnan(j.lower) || std::isnan(j.upper) || !(j.lower <= j.upper))
     invalid(at + ".lower", "the limits must satisfy lower <= upper, got [" +
-                               std::to_string(j.lower) + ", " + std::to_string(j.upper) + "]");
+                               format_number(j.lower) + ", " + format_number(j.upper) + "]");
   if (!(j.velocity > 0.0)) invalid(at + ".velocity", "must be > 0 (inf for no limit)");
 }
 
@@ -42,6 +45,7 @@ void check_joint(const JointSpec& j, std::size_t i) {
 struct Kinematics::Impl {
   KDL::Chain chain;
   std::vector<std::string> names;
+  std::vector<std::string> links;  // segment i's child link
   Eigen::VectorXd lower, upper, velocity;
   // Solvers keep a reference to `chain`, so they are rebuilt whenever the Impl is copied.
   std::unique_ptr<KDL::ChainFkSolverPos_recursive> fk;
@@ -59,7 +63,12 @@ struct Kinematics::Impl {
 
   Impl() = default;
   Impl(const Impl& o)
-      : chain(o.chain), names(o.names), lower(o.lower), upper(o.upper), velocity(o.velocity) {
+      : chain(o.chain),
+        names(o.names),
+        links(o.links),
+        lower(o.lower),
+        upper(o.upper),
+        velocity(o.velocity) {
     make_solvers();
   }
 };
@@ -71,9 +80,12 @@ Kinematics::Kinematics(const std::vector<JointSpec>& joints) : impl_(std::make_u
     const JointSpec& js = joints[i];
     check_joint(js, i);
     const KDL::Frame origin = origin_frame(js);
+    // Segments are named after their child link, as kdl_parser names them.
+    const std::string segment = js.child.empty() ? js.name : js.child;
+    impl_->links.push_back(js.child);
     if (js.type == "fixed") {
       impl_->chain.addSegment(
-          KDL::Segment(js.name, KDL::Joint(js.name, KDL::Joint::Fixed), origin));
+          KDL::Segment(segment, KDL::Joint(js.name, KDL::Joint::Fixed), origin));
       continue;
     }
     // URDF applies the origin, then the rotation about the axis in the joint frame. KDL rotates
@@ -82,7 +94,7 @@ Kinematics::Kinematics(const std::vector<JointSpec>& joints) : impl_(std::make_u
     const Eigen::Vector3d a = js.axis.normalized();
     const KDL::Vector axis = origin.M * KDL::Vector(a.x(), a.y(), a.z());
     impl_->chain.addSegment(
-        KDL::Segment(js.name, KDL::Joint(js.name, origin.p, axis, KDL::Joint::RotAxis), origin));
+        KDL::Segment(segment, KDL::Joint(js.name, origin.p, axis, KDL::Joint::RotAxis), origin));
     impl_->names.push_back(js.name);
     const bool continuous = js.type == "continuous";
     lo.push_back(continuous ? -std::numeric_limits<double>::infinity() : js.lower);
@@ -111,11 +123,17 @@ const Eigen::VectorXd& Kinematics::lower() const { return impl_->lower; }
 const Eigen::VectorXd& Kinematics::upper() const { return impl_->upper; }
 const Eigen::VectorXd& Kinematics::velocity_limit() const { return impl_->velocity; }
 
-void Kinematics::check_q(const Eigen::Ref<const Eigen::VectorXd>& q) const {
+void Kinematics::check_q(const Eigen::Ref<const Eigen::VectorXd>& q, const char* name) const {
   if (q.size() != n_joints())
-    invalid("q", "must have " + std::to_string(n_joints()) + " joint angles, got " +
-                     std::to_string(q.size()));
-  require_finite(q, "q");
+    invalid(name, "must have " + format_number(n_joints()) + " joint angles, got " +
+                      format_number(q.size()));
+  require_finite(q, name);
+}
+
+void IkOptions::validate() const {
+  require_positive_finite(tolerance, "tolerance");
+  require_at_least(max_iterations, 1, "max_iterations");
+  require_non_negative_finite(damping, "damping");
 }
 
 namespace {
@@ -135,10 +153,91 @@ Pose Kinematics::fk(const Eigen::Ref<const Eigen::VectorXd>& q) const {
   return pose;
 }
 
+Pose Kinematics::fk(const Eigen::Ref<const Eigen::VectorXd>& q, const std::string& link) const {
+  check_q(q);
+  const auto& links = impl_->links;
+  const auto it = std::find(links.begin(), links.end(), link);
+  if (link.empty() || it == links.end()) invalid("link", "'" + link + "' is not in the chain");
+  impl_->q.data = q;
+  KDL::Frame f;
+  impl_->fk->JntToCart(impl_->q, f, static_cast<int>(it - links.begin()) + 1);
+  Pose pose;
+  to_pose(f, pose);
+  return pose;
+}
+
 void Kinematics::fk_jacobian(const Eigen::Ref<const Eigen::VectorXd>& q, Pose& pose,
                              Jacobian& jac) const {
   check_q(q);
   fk_jacobian_unchecked(q, pose, jac);
+}
+
+PoseJacobian Kinematics::fk_jacobian(const Eigen::Ref<const Eigen::VectorXd>& q) const {
+  PoseJacobian out;
+  fk_jacobian(q, out.pose, out.jacobian);
+  return out;
+}
+
+namespace {
+
+// The shaft-axis error: the rotation taking z onto z_target, as an angular velocity.
+Eigen::Vector3d axis_error(const Eigen::Vector3d& z, const Eigen::Vector3d& z_target) {
+  const Eigen::Vector3d cross = z.cross(z_target);
+  const double s = cross.norm();
+  const double angle = std::atan2(s, z.dot(z_target));
+  if (s > 1e-15) return cross * (angle / s);
+  if (angle <= 1.0) return Eigen::Vector3d::Zero();
+  // Exactly opposite: any perpendicular axis turns it round.
+  Eigen::Vector3d perp = z.cross(Eigen::Vector3d::UnitX());
+  if (perp.norm() < 1e-6) perp = z.cross(Eigen::Vector3d::UnitY());
+  return perp / perp.norm() * M_PI;
+}
+
+}  // namespace
+
+Eigen::VectorXd Kinematics::ik(const Eigen::Ref<const Eigen::VectorXd>& position,
+                               const std::optional<Eigen::VectorXd>& axis,
+                               const Eigen::Ref<const Eigen::VectorXd>& q0,
+                               const IkOptions& options) const {
+  options.validate();
+  if (position.size() != 3)
+    invalid("position", "must have 3 entries, got " + format_number(position.size()));
+  require_finite(position, "position");
+  Eigen::Vector3d z_target = Eigen::Vector3d::Zero();
+  if (axis) {
+    if (axis->size() != 3 || !axis->allFinite() || !(axis->norm() > 0.0))
+      invalid("axis", "must be a finite non-zero 3-vector");
+    z_target = *axis / axis->norm();
+  }
+  check_q(q0, "q0");
+  const Eigen::Vector3d target = position;
+  const int rows = axis ? 6 : 3;
+  const double lam0 = options.damping * options.damping;
+  Eigen::VectorXd q = q0;
+  Pose pose;
+  Jacobian jac(6, n_joints());
+  Eigen::VectorXd err(rows);
+  for (int it = 0; it < options.max_iterations; ++it) {
+    fk_jacobian_unchecked(q, pose, jac);
+    err.head<3>() = target - pose.topRightCorner<3, 1>();
+    if (axis) err.tail<3>() = axis_error(pose.block<3, 1>(0, 2), z_target);
+    if (err.head<3>().norm() < options.tolerance &&
+        (rows == 3 || err.tail<3>().norm() < options.tolerance))
+      return q;
+    const auto j = jac.topRows(rows);
+    // Damping shrinks near the solution so that the last steps are Gauss-Newton.
+    const double lam2 = lam0 * std::min(1.0, err.squaredNorm() * 1e2);
+    const Eigen::MatrixXd a =
+        j * j.transpose() + lam2 * Eigen::MatrixXd::Identity(rows, rows);
+    Eigen::VectorXd dq = j.transpose() * a.partialPivLu().solve(err);
+    // A step cap keeps the linearisation honest far from the target.
+    const double step = dq.cwiseAbs().maxCoeff();
+    if (step > 0.2) dq *= 0.2 / step;
+    q = (q + dq).cwiseMax(lower()).cwiseMin(upper());
+  }
+  invalid("position", "not reached within " + format_number(options.tolerance) + " after " +
+                          format_number(options.max_iterations) +
+                          " iterations from q0 (out of reach, or a singular start)");
 }
 
 void Kinematics::fk_unchecked(const Eigen::Ref<const Eigen::VectorXd>& q, Pose& pose) const {

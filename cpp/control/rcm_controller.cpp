@@ -18,15 +18,9 @@ std::string fmt(const char* f, double a, double b = 0.0, double c = 0.0) {
   return buf;
 }
 
-void require_nonnegative(double v, const std::string& name) {
-  if (!std::isfinite(v) || v < 0.0)
-    invalid(name, "must be a finite number >= 0, got " + std::to_string(v));
-}
-
 void require_vector(const Eigen::Ref<const Eigen::VectorXd>& v, Eigen::Index n,
                     const std::string& name) {
-  if (v.size() != n)
-    invalid(name, "must have " + std::to_string(n) + " entries, got " + std::to_string(v.size()));
+  if (v.size() != n) invalid(name, "must have " + format_number(n) + " entries, got " + format_number(v.size()));
 }
 
 // Rotation vector (axis × angle) of r; exact for small angles, unlike the skew part of r.
@@ -89,36 +83,47 @@ double RcmImpedanceController::line_distance(const Eigen::Vector3d& point,
   return (point - tip).cross(axis).norm();
 }
 
-RcmImpedanceController::RcmImpedanceController(Kinematics kinematics, const ControllerParams& p)
-    : kin_(std::move(kinematics)), params_(p), adm_(p.admittance, p.dt) {
-  require_finite(p.trocar, "trocar");
-  require_finite(p.force_reference, "force_reference");
-  require_finite(p.task_rotation, "task_rotation");
-  if ((p.task_rotation.transpose() * p.task_rotation - Eigen::Matrix3d::Identity())
+void ControllerParams::validate() const {
+  require_positive_finite(dt, "dt");
+  require_finite(trocar, "trocar");
+  require_finite(force_reference, "force_reference");
+  require_finite(task_rotation, "task_rotation");
+  if ((task_rotation.transpose() * task_rotation - Eigen::Matrix3d::Identity())
               .cwiseAbs()
               .maxCoeff() > 1e-9 ||
-      p.task_rotation.determinant() < 0.0)
+      task_rotation.determinant() < 0.0)
     invalid("task_rotation", "must be a rotation matrix (orthonormal, determinant +1)");
-  require_positive_finite(p.force_limit, "force_limit");
-  if (!(p.hold_fraction > 0.0 && p.hold_fraction <= 1.0))
-    invalid("hold_fraction", "must be in (0, 1], got " + std::to_string(p.hold_fraction));
-  if (!(p.release_fraction >= 0.0 && p.release_fraction < 1.0))
-    invalid("release_fraction", "must be in [0, 1), got " + std::to_string(p.release_fraction));
-  require_nonnegative(p.retract_distance, "retract_distance");
-  require_positive_finite(p.retract_speed, "retract_speed");
-  require_positive_finite(p.max_tip_speed, "max_tip_speed");
-  require_positive_finite(p.tip_speed_limit, "tip_speed_limit");
-  require_positive_finite(p.rcm_limit, "rcm_limit");
-  require_positive_finite(p.max_offset, "max_offset");
-  require_positive_finite(p.min_insertion, "min_insertion");
-  if (std::isnan(p.max_insertion) || !(p.max_insertion > p.min_insertion))
+  static_cast<void>(Admittance(admittance, dt));  // names "mass[k]", "stiffness[k]" or "damping[k]"
+  require_positive_finite(force_limit, "force_limit");
+  if (!(hold_fraction > 0.0 && hold_fraction <= 1.0))
+    invalid("hold_fraction", "must be in (0, 1], got " + format_number(hold_fraction));
+  if (!(release_fraction >= 0.0 && release_fraction < 1.0))
+    invalid("release_fraction", "must be in [0, 1), got " + format_number(release_fraction));
+  require_non_negative_finite(retract_distance, "retract_distance");
+  require_positive_finite(retract_speed, "retract_speed");
+  require_positive_finite(max_tip_speed, "max_tip_speed");
+  require_positive_finite(tip_speed_limit, "tip_speed_limit");
+  require_positive_finite(rcm_limit, "rcm_limit");
+  require_positive_finite(max_offset, "max_offset");
+  require_positive_finite(min_insertion, "min_insertion");
+  if (std::isnan(max_insertion) || !(max_insertion > min_insertion))
     invalid("max_insertion", "must exceed min_insertion (inf for no limit), got " +
-                                 std::to_string(p.max_insertion));
-  require_nonnegative(p.joint_limit_margin, "joint_limit_margin");
-  if (p.ik_max_iterations < 1)
-    invalid("ik_max_iterations", "must be >= 1, got " + std::to_string(p.ik_max_iterations));
-  require_positive_finite(p.ik_tolerance, "ik_tolerance");
-  require_nonnegative(p.ik_damping, "ik_damping");
+                                 format_number(max_insertion));
+  require_non_negative_finite(joint_limit_margin, "joint_limit_margin");
+  require_at_least(ik_max_iterations, 1, "ik_max_iterations");
+  require_positive_finite(ik_tolerance, "ik_tolerance");
+  require_non_negative_finite(ik_damping, "ik_damping");
+}
+
+namespace {
+const ControllerParams& validated(const ControllerParams& p) {
+  p.validate();
+  return p;
+}
+}  // namespace
+
+RcmImpedanceController::RcmImpedanceController(Kinematics kinematics, const ControllerParams& p)
+    : kin_(std::move(kinematics)), params_(validated(p)), adm_(p.admittance, p.dt) {
   const int n = kin_.n_joints();
   lo_ = kin_.lower().array() + p.joint_limit_margin;
   hi_ = kin_.upper().array() - p.joint_limit_margin;
@@ -169,7 +174,7 @@ bool RcmImpedanceController::measure(const Eigen::Ref<const Eigen::VectorXd>& wr
   const long tick = state_.ticks;
   if (!wrench.allFinite()) {
     fault(Fault::NonFiniteWrench,
-          "wrench_measured: non-finite sensor reading (dropout) at tick " + std::to_string(tick));
+          "wrench_measured: non-finite sensor reading (dropout) at tick " + format_number(tick));
     return false;
   }
   const int n = kin_.n_joints();
@@ -347,7 +352,7 @@ const Eigen::VectorXd& RcmImpedanceController::step(
     if (state_.mode == Mode::Idle)
       invalid("q_measured", "non-finite on the first step: there is no pose to hold");
     fault(Fault::NonFiniteJoints,
-          "q_measured: non-finite joint reading at tick " + std::to_string(state_.ticks));
+          "q_measured: non-finite joint reading at tick " + format_number(state_.ticks));
     ++state_.ticks;
     return state_.q_command;
   }

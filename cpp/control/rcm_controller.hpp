@@ -53,6 +53,10 @@ struct ControllerParams {
   int ik_max_iterations = 50;
   double ik_tolerance = 1e-10;  // m and rad
   double ik_damping = 1e-4;     // damped least squares λ
+
+  // Throws std::invalid_argument naming the first bad field ("force_limit: ..."), as Ceres's
+  // Solver::Options::IsValid reports; the controller calls it on construction.
+  void validate() const;
 };
 
 enum class Mode { Idle, Tracking, Retracting, Fault };

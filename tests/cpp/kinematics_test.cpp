@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include "chain_fixture.hpp"
@@ -162,4 +163,97 @@ TEST(Kinematics, RejectsBadTablesAndBadQ) {
   Eigen::VectorXd q = Eigen::VectorXd::Zero(6);
   q[3] = std::numeric_limits<double>::infinity();
   expect_throws_naming([&] { kin.fk(q); }, "q");
+}
+
+// Targets and answers of the numpy damped-least-squares IK this one replaced (its spec), from the
+// seed below on the fixture's UR5e + 0.3 m tool: position + shaft axis, and position only.
+struct IkCase {
+  double target[3];
+  bool with_axis;
+  double axis[3];
+  double q[6];
+};
+const IkCase kIkCases[] = {
+    {{-0.5414048838800808, -0.15994870823130466, 0.08550768284712244}, true, {0.04929722163862066, -0.24352281465576048, -1.0}, {-0.12815791101411822, -1.4128729400050704, 1.636220283361174, -1.7142968441400552, -1.34048128989357, -0.13542659737360319}},
+    {{-0.5066571065707958, -0.13572462907683125, 0.021354127790190608}, true, {0.1407462908455287, -0.23179678804715795, -1.0}, {-0.16197765830695793, -1.371067355835329, 1.7380540588630669, -1.7632899503243449, -1.3705799816459059, -0.17204619585071912}},
+    {{-0.5020014082432157, -0.1689963019150948, 0.07522287082119211}, false, {0.0, 0.0, 0.0}, {0.042802223318755016, -1.5254214316073615, 1.7851291366792066, -1.8565576558205565, -1.5368334924133982, 7.123697989093635e-18}},
+    {{-0.5207719389956581, -0.09651584391155572, 0.03291767402129046}, false, {0.0, 0.0, 0.0}, {-0.05064539791269748, -1.4413421874256904, 1.7936524654291384, -1.9051320399573433, -1.5962626885527282, -6.95753359265666e-18}},
+};
+const double kIkSeed[6] = {0.0, -1.5, 1.8, -1.86, -1.57, 0.0};
+
+TEST(Kinematics, IkReachesPositionAndAxisAsTheNumpySpecDid) {
+  const auto fx = rmis::test::load_chain_fixture();
+  const Kinematics kin(fx.joints);
+  const Eigen::VectorXd seed = Eigen::Map<const Eigen::VectorXd>(kIkSeed, 6);
+  for (const IkCase& c : kIkCases) {
+    const Eigen::Vector3d target(c.target[0], c.target[1], c.target[2]);
+    std::optional<Eigen::VectorXd> axis;
+    if (c.with_axis) axis = Eigen::Vector3d(c.axis[0], c.axis[1], c.axis[2]);
+    const Eigen::VectorXd q = kin.ik(target, axis, seed);
+    const Pose t = kin.fk(q);
+    EXPECT_LT((t.topRightCorner<3, 1>() - target).norm(), 1e-9);
+    if (axis) EXPECT_LT((t.block<3, 1>(0, 2) - axis->normalized()).norm(), 1e-9);
+    // The same branch and the same answer as the numpy spec.
+    const Pose want = kin.fk(Eigen::Map<const Eigen::VectorXd>(c.q, 6));
+    EXPECT_LE((t.topRightCorner<3, 1>() - want.topRightCorner<3, 1>()).norm(), 1e-9);
+    EXPECT_LE((q - Eigen::Map<const Eigen::VectorXd>(c.q, 6)).cwiseAbs().maxCoeff(), 1e-9);
+  }
+}
+
+TEST(Kinematics, IkRandomTargetsNearTheSeed) {
+  const auto fx = rmis::test::load_chain_fixture();
+  const Kinematics kin(fx.joints);
+  const Eigen::VectorXd seed = Eigen::Map<const Eigen::VectorXd>(kIkSeed, 6);
+  const Eigen::Vector3d start = kin.fk(seed).topRightCorner<3, 1>();
+  std::mt19937 gen(3);
+  std::uniform_real_distribution<double> u(-0.05, 0.05), tilt(-0.3, 0.3);
+  for (int i = 0; i < 10; ++i) {
+    const Eigen::Vector3d target = start + Eigen::Vector3d(u(gen), u(gen), u(gen));
+    const Eigen::Vector3d axis(tilt(gen), tilt(gen), -1.0);
+    const Eigen::VectorXd q = kin.ik(target, Eigen::VectorXd(axis), seed);
+    const Pose t = kin.fk(q);
+    EXPECT_LT((t.topRightCorner<3, 1>() - target).norm(), 1e-9);
+    EXPECT_LT((t.block<3, 1>(0, 2) - axis.normalized()).norm(), 1e-9);
+  }
+}
+
+TEST(Kinematics, IkRejectsUnreachableTargetsAndBadInput) {
+  const auto fx = rmis::test::load_chain_fixture();
+  const Kinematics kin(fx.joints);
+  const Eigen::VectorXd seed = Eigen::Map<const Eigen::VectorXd>(kIkSeed, 6);
+  expect_throws_naming([&] { kin.ik(Eigen::Vector3d(3.0, 0.0, 0.0), std::nullopt, seed); },
+                       "position");
+  expect_throws_naming([&] { kin.ik(Eigen::Vector3d(NAN, 0.0, 0.0), std::nullopt, seed); },
+                       "position");
+  expect_throws_naming([&] { kin.ik(Eigen::Vector2d(0.4, 0.0), std::nullopt, seed); },
+                       "position");
+  expect_throws_naming(
+      [&] { kin.ik(Eigen::Vector3d(0.4, 0.0, 0.2), Eigen::VectorXd(Eigen::Vector3d::Zero()), seed); },
+      "axis");
+  expect_throws_naming(
+      [&] { kin.ik(Eigen::Vector3d(0.4, 0.0, 0.2), std::nullopt, Eigen::VectorXd::Zero(5)); },
+      "q0");
+  rmis::control::IkOptions bad;
+  bad.max_iterations = 0;
+  expect_throws_naming([&] { bad.validate(); }, "max_iterations");
+  bad = {};
+  bad.tolerance = -1.0;
+  expect_throws_naming([&] { kin.ik(Eigen::Vector3d(0.4, 0.0, 0.2), std::nullopt, seed, bad); },
+                       "tolerance");
+}
+
+TEST(Kinematics, FkOfANamedLinkStopsThere) {
+  const auto fx = rmis::test::load_chain_fixture();
+  auto joints = fx.joints;
+  for (auto& j : joints) j.child = j.name + "_child";
+  const Kinematics kin(joints);
+  const Eigen::VectorXd q = fx.samples[0].q;
+  // The tip is 0.3 m (the shaft) beyond the sensor frame, along its z.
+  const Pose sensor = kin.fk(q, "ft_sensor_fixed_child"), tip = kin.fk(q);
+  EXPECT_LE((tip.topRightCorner<3, 1>() - sensor.topRightCorner<3, 1>() -
+             0.3 * sensor.block<3, 1>(0, 2))
+                .norm(),
+            1e-12);
+  EXPECT_EQ((kin.fk(q, joints.back().child) - tip).cwiseAbs().maxCoeff(), 0.0);
+  expect_throws_naming([&] { kin.fk(q, "nowhere"); }, "link");
 }

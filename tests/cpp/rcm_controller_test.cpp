@@ -458,4 +458,11 @@ TEST(RcmController, RejectsBadInputAndParameters) {
   bad([](ControllerParams& p) { p.task_rotation(0, 0) = 2.0; }, "task_rotation");
   bad([](ControllerParams& p) { p.task_rotation(2, 2) = -1.0; }, "task_rotation");
   bad([](ControllerParams& p) { p.admittance.mass[2] = -1.0; }, "mass[2]");
+  // The struct checks itself, as the controller does on construction.
+  ControllerParams p = Rig().params;
+  EXPECT_NO_THROW(p.validate());
+  p.retract_speed = 0.0;
+  expect_throws_naming([&] { p.validate(); }, "retract_speed");
+  EXPECT_STREQ(mode_name(Mode::Retracting), "retracting");
+  EXPECT_STREQ(fault_name(Fault::NonFiniteWrench), "non_finite_wrench");
 }

@@ -9,8 +9,8 @@ median of the blocks:
   (the binding's conversions included); peer: the 2 ms loop budget.
 * ``controller_step_py``: the same through the ``rmis.control`` wrapper (task-frame conversion);
   peer: the 2 ms loop budget.
-* ``controller_step``, peer ``numpy ik``: the numpy damped-least-squares IK of
-  ``rmis.plant.robot`` (position + shaft axis through the trocar, warm-started, same tolerance)
+* ``controller_step``, peer ``kdl ik``: the plant's KDL damped-least-squares IK
+  (``Kinematics.ik``: position + shaft axis through the trocar, warm-started, tolerance 1e-10)
   solving the same targets, one per tick; the controller does more per tick than this peer.
 
     python tools/bench/bench_controller.py [--repeats 5] [--json]
@@ -32,8 +32,9 @@ for p in (_HERE, _ROOT / "python"):
         sys.path.insert(0, str(p))
 
 from _common import parse_args, print_rows, row  # noqa: E402
-from rmis.control import RcmImpedanceController  # noqa: E402
-from rmis.plant.robot import Chain, ik, load_chain, tool_urdf_path  # noqa: E402
+from rmis import _core  # noqa: E402
+from rmis.control import ControllerParams, RcmImpedanceController  # noqa: E402
+from rmis.plant.robot import kinematics_from_urdf, tool_urdf_path  # noqa: E402
 
 BUDGET = 0.002  # s: one tick at 500 Hz
 HOME = np.array([0.0, -1.36, 1.76, -1.97, -np.pi / 2, 0.0])
@@ -63,19 +64,20 @@ def _time_blocks(step, n_blocks: int) -> float:
 
 
 def run(json_out: bool = False, repeats: int = 5) -> list[dict]:
-    urdf = tool_urdf_path()
-    joints = load_chain(urdf, tip="tip")
-    chain = Chain(joints)
-    tip0 = chain.fk(HOME)[:3, 3]
-    shaft0 = chain.fk(HOME)[:3, 2]
+    kin = kinematics_from_urdf(tool_urdf_path(), tip="tip")
+    tip0 = kin.fk(HOME)[:3, 3]
+    shaft0 = kin.fk(HOME)[:3, 2]
     trocar = tip0 - 0.1 * shaft0
     n_blocks = max(repeats, 5)
     n = BLOCK * (n_blocks + 1)
     targets = _targets(tip0, n)
     wrench = np.array([0.01, -0.02, 0.3, 0.0, 0.0, 0.0])
 
-    ctrl = RcmImpedanceController(joints, trocar)
-    core = ctrl._c
+    # The bare C++ controller, and the wrapper (identity task frame) on its own copy.
+    core = _core.control.RcmImpedanceController(
+        kin, ControllerParams().to_core(0.002, trocar, np.eye(3))
+    )
+    ctrl = RcmImpedanceController(kin, trocar)
     state = {"q": HOME.copy()}
 
     def core_step(k: int) -> None:
@@ -94,15 +96,15 @@ def run(json_out: bool = False, repeats: int = 5) -> list[dict]:
         py_step(0)
     t_py = _time_blocks(py_step, n_blocks)
 
-    # The numpy reference: IK of the same tip with the shaft through the trocar, warm-started.
-    q_np = {"q": HOME.copy()}
+    # The plant's IK of the same tip with the shaft through the trocar, warm-started.
+    q_ik = {"q": HOME.copy()}
 
-    def numpy_step(k: int) -> None:
+    def ik_step(k: int) -> None:
         x = targets[k]
-        q_np["q"] = ik(chain, x, x - trocar, q0=q_np["q"])
+        q_ik["q"] = kin.ik(x, x - trocar, q_ik["q"])
 
-    numpy_step(0)
-    t_np = _time_blocks(numpy_step, max(2, n_blocks // 2))
+    ik_step(0)
+    t_ik = _time_blocks(ik_step, max(2, n_blocks // 2))
 
     rows = [
         row(
@@ -118,10 +120,10 @@ def run(json_out: bool = False, repeats: int = 5) -> list[dict]:
         row(
             "controller_step",
             t_core,
-            "numpy ik (rmis.plant.robot.ik)",
-            t_np,
+            "kdl ik (Kinematics.ik)",
+            t_ik,
             us_per_step=t_core * 1e6,
-            peer_us_per_step=t_np * 1e6,
+            peer_us_per_step=t_ik * 1e6,
         ),
     ]
     print_rows(rows, json_out)

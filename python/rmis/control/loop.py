@@ -1,82 +1,79 @@
 """Closing the loop: the controller drives the plant at its tick rate from a desired-tip trajectory.
 
-:func:`run` calls, once per 2 ms tick, ``controller.step`` on the plant's latest measurement and
-``plant.step`` on the command, and logs what a bench engineer would look at: time, joints, tip
-pose, wrench, RCM error, the controller's mode. The log is a frozen :class:`RunLog` with
-``to_npz`` / ``to_csv``.
+This is where the controller and the plant meet; neither imports the other.
+:func:`controller_for` builds the controller of a plant (its kinematics, period, phantom frame
+and trocar). :func:`run` is the one 500 Hz tick loop (teleoperation and palpation execution
+both drive the plant through it): once per 2 ms tick, ``controller.step`` on the plant's latest
+measurement and ``plant.step`` on the command, logging what a bench engineer would look at:
+time, joints, tip pose, wrench, RCM error, the controller's mode. The log is a frozen
+:class:`RunLog` with ``to_npz`` / ``to_csv``.
+
+A *plant* here is anything with ``dt``, ``state`` (``t``, ``q``, ``wrench``, ``tip_position``,
+``tip_orientation``, ``true_force``, ``rcm_error``, ``in_contact``), ``step(q)`` and
+``reset()``; :func:`controller_for` also reads ``kinematics``, ``trocar``, ``phantom``,
+``shaft_length`` and ``world_from_phantom`` (``rmis.plant.Plant`` has them all).
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from rmis.control.controller import MODES, RcmImpedanceController
+from rmis import _core
+from rmis._validate import non_negative, vector
+from rmis.control.controller import MODES, ControllerParams, RcmImpedanceController
+from rmis.control.trajectory import Trajectory
 
-__all__ = ["RunLog", "Trajectory", "run"]
+__all__ = ["RunLog", "check_trocar", "controller_for", "run"]
 
-_MODE_CODE = {m: i for i, m in enumerate(MODES)}
+_FAULT = _core.control.Mode.fault
+
+# Clearance kept between the force/torque sensor and the trocar at the deepest insertion (m).
+_SENSOR_CLEARANCE = 0.02
 
 
-@dataclass(frozen=True)
-class Trajectory:
-    """Desired tip positions, one per control tick, in the task (phantom) frame.
+def check_trocar(phantom: Any, trocar: Any, clearance: float = 0.0) -> np.ndarray:
+    """``trocar`` (phantom frame) as a (3,) array; ``ValueError`` if it lies inside the tissue.
 
-    ``master``: the master-device stylus positions that produced them (operator models), or
-    ``None``. ``force_reference``: a per-tick ``F_ref`` (N, task frame) or ``None`` to keep the
-    controller's. ``roll``: a per-tick roll about the shaft (rad) or ``None`` for a free roll.
+    The port sits in the body wall above the tissue: a trocar at or below the phantom's surface
+    (within ``clearance``) would put the pivot inside the organ being palpated.
     """
+    t = np.asarray(vector(trocar, "trocar", 3))
+    clearance = non_negative(clearance, "clearance")
+    h = float(phantom.surface.height(t[None, :2])[0])
+    if np.isfinite(h) and t[2] <= h + clearance:
+        raise ValueError(
+            f"trocar: {t.tolist()} lies inside the tissue (the surface is at z = {h:.4g} m there); "
+            "place it above the surface"
+        )
+    return t
 
-    t: np.ndarray  # (N,) s, from 0 at the first tick
-    positions: np.ndarray  # (N, 3) m
-    intent: str = "path"
-    master: np.ndarray | None = None  # (N, 3) m, master-device frame
-    force_reference: np.ndarray | None = None  # (N, 3) N
-    roll: np.ndarray | None = None  # (N,) rad
 
-    def __post_init__(self):
-        pos = np.ascontiguousarray(self.positions, dtype=np.float64)
-        if pos.ndim != 2 or pos.shape[1] != 3 or len(pos) == 0:
-            raise ValueError(f"positions: must have shape (N, 3) with N >= 1, got {pos.shape}")
-        if not np.isfinite(pos).all():
-            raise ValueError("positions: contains a non-finite value (NaN or inf)")
-        t = np.ascontiguousarray(self.t, dtype=np.float64)
-        if t.shape != (len(pos),):
-            raise ValueError(f"t: must have shape ({len(pos)},), got {t.shape}")
-        object.__setattr__(self, "positions", pos)
-        object.__setattr__(self, "t", t)
-        for name, cols in (("master", 3), ("force_reference", 3), ("roll", None)):
-            v = getattr(self, name)
-            if v is None:
-                continue
-            a = np.ascontiguousarray(v, dtype=np.float64)
-            want = (len(pos), cols) if cols else (len(pos),)
-            if a.shape != want:
-                raise ValueError(f"{name}: must have shape {want}, got {a.shape}")
-            if not np.isfinite(a).all():
-                raise ValueError(f"{name}: contains a non-finite value (NaN or inf)")
-            object.__setattr__(self, name, a)
+def controller_for(
+    plant: Any, trocar: Any = None, params: ControllerParams | None = None
+) -> RcmImpedanceController:
+    """The controller of ``plant``: its kinematics, period, phantom frame and (default) trocar.
 
-    def __len__(self) -> int:
-        return len(self.positions)
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1]) if len(self.t) else 0.0
-
-    def head(self, seconds: float) -> Trajectory:
-        """The first ``seconds`` of the trajectory."""
-        n = int(np.searchsorted(self.t, seconds, side="right"))
-        n = max(n, 1)
-        cut = {f.name: getattr(self, f.name) for f in fields(self)}
-        for name in ("t", "positions", "master", "force_reference", "roll"):
-            if cut[name] is not None:
-                cut[name] = cut[name][:n]
-        return Trajectory(**cut)
+    ``params.max_insertion`` ``None`` becomes the shaft length less 20 mm, so the sensor
+    never reaches the port. Raises ``ValueError`` if ``trocar`` lies inside the tissue.
+    """
+    params = ControllerParams() if params is None else params
+    if not isinstance(params, ControllerParams):
+        raise ValueError(f"params: must be a ControllerParams, got {type(params).__name__}")
+    tr = check_trocar(plant.phantom, plant.trocar if trocar is None else trocar)
+    if params.max_insertion is None:
+        params = dataclasses.replace(
+            params, max_insertion=float(plant.shaft_length) - _SENSOR_CLEARANCE
+        )
+    return RcmImpedanceController(
+        plant.kinematics, tr, params, dt=plant.dt, world_from_task=plant.world_from_phantom
+    )
 
 
 @dataclass(frozen=True)
@@ -104,7 +101,7 @@ class RunLog:
     def modes(self) -> list[str]:
         return [MODES[i] for i in self.mode]
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """Headline numbers: peak force, RCM error, contact share, faults."""
         f = np.linalg.norm(self.force, axis=1)
         contact = self.in_contact
@@ -121,7 +118,7 @@ class RunLog:
         }
         return out
 
-    def to_npz(self, path) -> Path:
+    def to_npz(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {
@@ -140,7 +137,7 @@ class RunLog:
         return path
 
     @classmethod
-    def from_npz(cls, path) -> RunLog:
+    def from_npz(cls, path: str | Path) -> RunLog:
         with np.load(path) as z:
             kw = {f.name: z[f.name] for f in fields(cls) if f.name in z.files}
             kw["fault"] = str(z["fault"])
@@ -148,7 +145,7 @@ class RunLog:
             kw["retractions"] = int(z["retractions"])
         return cls(**kw)
 
-    def to_csv(self, path) -> Path:
+    def to_csv(self, path: str | Path) -> Path:
         """One row per tick; vectors spread over ``name_x``/``name_1`` columns, mode by name."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -177,9 +174,9 @@ class RunLog:
 
 
 def run(
-    plant,
+    plant: Any,
     controller: RcmImpedanceController,
-    trajectory,
+    trajectory: Trajectory | np.ndarray,
     *,
     reset: bool = True,
     stop_on_fault: bool = False,
@@ -206,8 +203,8 @@ def run(
     f_ref = trajectory.force_reference
     rolls = trajectory.roll
     default_ref = np.asarray(controller.params.force_reference, dtype=np.float64)
-    r, p0 = controller._rt, controller._p  # base -> task, for the commanded tip
-    log = {
+    to_task = controller.to_task
+    log: dict[str, np.ndarray] = {
         "t": np.empty(n),
         "tip_command": np.empty((n, 3)),
         "q_command": np.empty((n, 6)),
@@ -220,7 +217,6 @@ def run(
         "mode": np.empty(n, dtype=np.int8),
         "in_contact": np.empty(n, dtype=bool),
     }
-    core = controller._c
     state = plant.state
     k_end = n
     for k in range(n):
@@ -228,10 +224,10 @@ def run(
             controller.set_force_reference(f_ref[k])
         roll = None if rolls is None else float(rolls[k])
         q_cmd = controller.step(pos[k], state.wrench, state.q, roll)
-        cs = core.state
+        cs = controller.base_state
         state = plant.step(q_cmd)
         log["t"][k] = state.t
-        log["tip_command"][k] = r @ (cs.tip_command - p0)
+        log["tip_command"][k] = to_task(cs.tip_command)
         log["q_command"][k] = q_cmd
         log["q"][k] = state.q
         log["tip_position"][k] = state.tip_position
@@ -239,9 +235,9 @@ def run(
         log["wrench"][k] = state.wrench
         log["force"][k] = state.true_force
         log["rcm_error"][k] = state.rcm_error
-        log["mode"][k] = _MODE_CODE[cs.mode]
+        log["mode"][k] = int(cs.mode)  # MODES is the enum's order
         log["in_contact"][k] = state.in_contact
-        if stop_on_fault and cs.mode == "fault":
+        if stop_on_fault and cs.mode == _FAULT:
             k_end = k + 1
             break
     final = controller.state

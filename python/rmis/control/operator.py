@@ -22,10 +22,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from shapely.geometry import box
 
-from rmis.control.loop import Trajectory
+from rmis._validate import finite_array, integer, non_negative, positive, vector
+from rmis.control.trajectory import Trajectory, resample
+from rmis.geometry.lines import parallel_lines
 
 __all__ = ["TOUCH_WORKSPACE", "TouchOperator"]
 
@@ -33,16 +37,9 @@ __all__ = ["TOUCH_WORKSPACE", "TouchOperator"]
 TOUCH_WORKSPACE = (0.160, 0.120, 0.070)
 
 
-def _polyline_at_speed(points: np.ndarray, speed: float, dt: float) -> np.ndarray:
-    """Points (M, 3) resampled so that consecutive samples are ``speed * dt`` apart."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    total = float(s[-1])
-    if total == 0.0:
-        return points[:1].copy()
-    n = max(math.ceil(total / (speed * dt)), 1)
-    su = np.linspace(0.0, total, n + 1)
-    return np.column_stack([np.interp(su, s, points[:, i]) for i in range(3)])
+def _at_speed(points: np.ndarray, speed: float, dt: float) -> np.ndarray:
+    """The polyline ``points`` (M, 3) resampled at ``speed``, its first point included."""
+    return resample(points, speed, dt).positions
 
 
 @dataclass(frozen=True)
@@ -63,34 +60,23 @@ class TouchOperator:
     dt: float = 0.002
     workspace: tuple[float, float, float] = TOUCH_WORKSPACE
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("scale", "dt"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
-        a = self.tremor_amplitude
-        if not (isinstance(a, (int, float)) and math.isfinite(a) and a >= 0):
-            raise ValueError(f"tremor_amplitude: must be a finite number >= 0 (m), got {a!r}")
-        lo, hi = (float(v) for v in self.tremor_band)
+            positive(getattr(self, name), name, strict=True)
+        non_negative(self.tremor_amplitude, "tremor_amplitude", strict=True)
+        lo, hi = vector(self.tremor_band, "tremor_band", 2)
         if not (0 < lo <= hi < 0.5 / self.dt):
             raise ValueError(
                 f"tremor_band: must satisfy 0 < low <= high < Nyquist ({0.5 / self.dt} Hz), "
                 f"got {self.tremor_band!r}"
             )
         object.__setattr__(self, "tremor_band", (lo, hi))
-        if not (isinstance(self.tremor_components, int) and self.tremor_components >= 1):
-            raise ValueError(
-                f"tremor_components: must be an int >= 1, got {self.tremor_components}"
-            )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise ValueError(f"seed: must be an int, got {self.seed!r}")
-        w = tuple(float(v) for v in self.workspace)
-        if len(w) != 3 or not all(v > 0 for v in w):
-            raise ValueError(f"workspace: must be 3 positive lengths, got {self.workspace!r}")
-        object.__setattr__(self, "workspace", w)
+        integer(self.tremor_components, "tremor_components", 1)
+        integer(self.seed, "seed")
+        object.__setattr__(self, "workspace", vector(self.workspace, "workspace", 3, positive=True))
 
     # ------------------------------------------------------------------ the hand
-    def tremor(self, t) -> np.ndarray:
+    def tremor(self, t: Any) -> np.ndarray:
         """The hand's tremor (len(t), 3) at the stylus (m): RMS ``tremor_amplitude`` per axis."""
         t = np.asarray(t, dtype=np.float64)
         rng = np.random.default_rng(self.seed)
@@ -106,18 +92,16 @@ class TouchOperator:
             out[:, axis] = np.sin(2 * math.pi * np.outer(t, f) + phase) @ amp
         return out
 
-    def drive(self, intent, intent_name: str = "path") -> Trajectory:
+    def drive(self, intent: Any, intent_name: str = "path") -> Trajectory:
         """Teleoperate along ``intent`` (N, 3), one point per tick (task frame).
 
         The stylus follows ``intent / scale`` about the workspace centre plus tremor; the
         desired tip is the stylus motion times ``scale``. Raises ``ValueError`` when the stylus
         would leave the Touch's workspace at this scale.
         """
-        path = np.ascontiguousarray(intent, dtype=np.float64)
-        if path.ndim != 2 or path.shape[1] != 3 or len(path) == 0:
-            raise ValueError(f"intent: must have shape (N, 3), got {path.shape}")
-        if not np.isfinite(path).all():
-            raise ValueError("intent: contains a non-finite value (NaN or inf)")
+        path = finite_array(intent, "intent", (None, 3))
+        if len(path) == 0:
+            raise ValueError("intent: must have at least one point")
         t = np.arange(len(path)) * self.dt
         anchor = 0.5 * (path.min(axis=0) + path.max(axis=0))
         hand = (path - anchor) / self.scale + self.tremor(t)
@@ -137,8 +121,8 @@ class TouchOperator:
     # ------------------------------------------------------------------ scripted intents
     def sweep_surface(
         self,
-        phantom,
-        start,
+        phantom: Any,
+        start: Any,
         *,
         spacing: float = 4e-3,
         speed: float = 5e-3,
@@ -156,65 +140,56 @@ class TouchOperator:
         position (centre one ``probe_radius`` above the surface): the operator leans in
         lightly and the controller's force regulation sets the actual force.
         """
-        from rmis.plant.phantom import load_phantom
-
-        ph = load_phantom(phantom)
+        ph = phantom
         for name, v in (
             ("spacing", spacing),
             ("speed", speed),
             ("transit_speed", transit_speed),
             ("probe_radius", probe_radius),
         ):
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
+            positive(v, name)
         for name, v in (("margin", margin), ("press", press), ("hover", hover)):
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name}: must be a finite number >= 0, got {v!r}")
-        start = np.asarray(start, dtype=np.float64)
-        if start.shape != (3,) or not np.isfinite(start).all():
-            raise ValueError(f"start: must be a finite (3,) position, got {start!r}")
+            non_negative(v, name)
+        start = finite_array(start, "start", (3,))
         xmin, xmax, ymin, ymax = ph.surface.bounds
-        xmin, xmax, ymin, ymax = xmin + margin, xmax - margin, ymin + margin, ymax - margin
-        if xmin >= xmax or ymin >= ymax:
-            raise ValueError(f"margin: {margin} m leaves no footprint to sweep")
-        step = speed * self.dt
-        x = np.linspace(xmin, xmax, max(math.ceil((xmax - xmin) / step), 1) + 1)
+        # Lines along x over the footprint's bounding box, the first on its (inset) lower edge;
+        # the surface height, not the footprint's outline, says where a line is on tissue.
+        lines = parallel_lines(box(xmin, ymin, xmax, ymax), spacing, margin=margin, first=0.0)
         rows = []
-        for i, y in enumerate(np.arange(ymin, ymax + 1e-12, spacing)):
-            xs = x if i % 2 == 0 else x[::-1]
-            xy = np.column_stack([xs, np.full(len(xs), y)])
-            h = ph.surface.height(xy)
-            ok = np.isfinite(h)
-            if ok.sum() < 2:
-                continue  # the line misses an irregular footprint
-            lo, hi = np.flatnonzero(ok)[[0, -1]]
-            xy, h = xy[lo : hi + 1], h[lo : hi + 1]
-            idx = np.arange(len(h))
-            good = np.isfinite(h)
-            h = np.interp(idx, idx[good], h[good])  # bridge notches in the footprint
-            rows.append(np.column_stack([xy, h + probe_radius - press]))
+        for i in range(len(lines)):
+            for xy in lines.samples(i, speed * self.dt):  # a box cuts a line once at most
+                if i % 2:
+                    xy = xy[::-1]
+                h = ph.surface.height(xy)
+                ok = np.isfinite(h)
+                if ok.sum() < 2:
+                    continue  # the line misses an irregular footprint
+                lo, hi = np.flatnonzero(ok)[[0, -1]]
+                xy, h = xy[lo : hi + 1], h[lo : hi + 1]
+                idx = np.arange(len(h))
+                good = np.isfinite(h)
+                h = np.interp(idx, idx[good], h[good])  # bridge notches in the footprint
+                rows.append(np.column_stack([xy, h + probe_radius - press]))
         if not rows:
             raise ValueError("phantom: no raster line crosses its footprint")
         pieces = []
         first = rows[0][0]
         above = first + np.array([0.0, 0.0, press + hover])
-        pieces.append(_polyline_at_speed(np.stack([start, above]), transit_speed, self.dt))
-        pieces.append(_polyline_at_speed(np.stack([above, first]), speed, self.dt)[1:])
+        pieces.append(_at_speed(np.stack([start, above]), transit_speed, self.dt))
+        pieces.append(_at_speed(np.stack([above, first]), speed, self.dt)[1:])
         for k, row in enumerate(rows):
             if k:
-                pieces.append(
-                    _polyline_at_speed(np.stack([rows[k - 1][-1], row[0]]), speed, self.dt)[1:]
-                )
+                pieces.append(_at_speed(np.stack([rows[k - 1][-1], row[0]]), speed, self.dt)[1:])
             pieces.append(row)
         return self.drive(np.concatenate(pieces), "sweep_surface")
 
     def follow_path(
         self,
-        path,
+        path: Any,
         depth: float,
         *,
-        start=None,
-        normals=None,
+        start: Any = None,
+        normals: Any = None,
         speed: float = 1e-3,
         hover: float = 3e-3,
         probe_radius: float = 1e-3,
@@ -227,22 +202,16 @@ class TouchOperator:
         now) the trajectory begins with a transit to ``hover`` above the first point and a
         descent at ``speed``; it ends with the same lift.
         """
-        pts = np.ascontiguousarray(path, dtype=np.float64)
-        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+        pts = finite_array(path, "path", (None, 3))
+        if len(pts) < 2:
             raise ValueError(f"path: must have shape (M, 3) with M >= 2, got {pts.shape}")
-        if not np.isfinite(pts).all():
-            raise ValueError("path: contains a non-finite value (NaN or inf)")
-        if not (math.isfinite(depth) and depth >= 0):
-            raise ValueError(f"depth: must be a finite number >= 0 (m), got {depth!r}")
+        depth = non_negative(depth, "depth")
         for name, v in (("speed", speed), ("transit_speed", transit_speed)):
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
+            positive(v, name)
         if normals is None:
             n = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
         else:
-            n = np.asarray(normals, dtype=np.float64)
-            if n.shape != pts.shape or not np.isfinite(n).all():
-                raise ValueError(f"normals: must be a finite array of shape {pts.shape}")
+            n = finite_array(normals, "normals", pts.shape)
             norm = np.linalg.norm(n, axis=1, keepdims=True)
             if np.any(norm == 0):
                 raise ValueError("normals: contains a zero vector")
@@ -250,15 +219,13 @@ class TouchOperator:
         aim = pts + (probe_radius - depth) * n
         pieces = []
         if start is not None:
-            start = np.asarray(start, dtype=np.float64)
-            if start.shape != (3,) or not np.isfinite(start).all():
-                raise ValueError(f"start: must be a finite (3,) position, got {start!r}")
+            start = finite_array(start, "start", (3,))
             above = aim[0] + (depth + hover) * n[0]
-            pieces.append(_polyline_at_speed(np.stack([start, above]), transit_speed, self.dt))
-            pieces.append(_polyline_at_speed(np.stack([above, aim[0]]), speed, self.dt)[1:])
-        along = _polyline_at_speed(aim, speed, self.dt)
+            pieces.append(_at_speed(np.stack([start, above]), transit_speed, self.dt))
+            pieces.append(_at_speed(np.stack([above, aim[0]]), speed, self.dt)[1:])
+        along = _at_speed(aim, speed, self.dt)
         pieces.append(along[1:] if pieces else along)  # the descent already ends on aim[0]
         if start is not None:
             lift = aim[-1] + (depth + hover) * n[-1]
-            pieces.append(_polyline_at_speed(np.stack([aim[-1], lift]), speed, self.dt)[1:])
+            pieces.append(_at_speed(np.stack([aim[-1], lift]), speed, self.dt)[1:])
         return self.drive(np.concatenate(pieces), "follow_path")

@@ -1,6 +1,7 @@
 """Sweeping palpation: force maps (FM), tumour centroids, and edge localisation (TL)."""
 
 from .centroids import MEAN_SHIFT_KERNELS, MeanShiftResult, bin_seeds, mean_shift
+from .edge_scan import EDGE_SCAN_DIRECTIONS, edge_scan_paths
 from .edges import (
     EDGE_LOCATIONS,
     EDGE_METHODS,
@@ -13,22 +14,17 @@ from .edges import (
 from .fm import ForceMap, build_force_map
 from .forcemap import INTERPOLATION_METHODS, default_mls_radius, interpolate_force_map
 from .outline import OUTLINE_METHODS, SplineOutline, spline_outline
-from .paths import (
-    CloudSurface,
-    Move,
-    SweepPath,
-    SweepPlan,
-    edge_scan_paths,
-    project_to_offset,
-    raster_paths,
-    regression_line,
-)
+from .plan import Move, SweepPath, SweepPlan
+from .raster import LINE_FITS, raster_paths, regression_line
+from .surface import CloudSurface, project_to_offset
 from .tumours import DroppedCluster, TumourEstimate, TumourSearch, default_bandwidth, find_tumours
 
 __all__ = [
     "EDGE_LOCATIONS",
     "EDGE_METHODS",
+    "EDGE_SCAN_DIRECTIONS",
     "INTERPOLATION_METHODS",
+    "LINE_FITS",
     "MEAN_SHIFT_KERNELS",
     "OUTLINE_METHODS",
     "CloudSurface",

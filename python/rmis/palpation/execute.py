@@ -1,8 +1,8 @@
-"""Executing a :class:`~rmis.palpation.paths.SweepPlan` through the controller on the plant.
+"""Executing a :class:`~rmis.palpation.plan.SweepPlan` through the controller on the plant.
 
 The RCM impedance controller (``rmis.control``) drives the plant's UR5e through the trocar, one
-2 ms tick at a time, along the plan's segments in execution order (``plan.segments()``: move,
-path, move, …):
+2 ms tick at a time (``rmis.control.run``, the tick loop teleoperation uses too), along the
+plan's segments in execution order (``plan.segments()``: move, path, move, …):
 
 * a **sweep path** is followed at ``speed`` (default 1 mm/s, the seed paper's), after a short
   ``dwell`` at its first point (the admittance and the tissue's relaxation settle; not recorded);
@@ -32,11 +32,23 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from ._checks import frozen, non_negative, positive
-from .paths import Move, SweepPath, SweepPlan
+from rmis._validate import frozen, non_negative, positive
+from rmis.control import (
+    ControllerParams,
+    RcmImpedanceController,
+    RunLog,
+    Trajectory,
+    controller_for,
+    resample,
+    run,
+)
+from rmis.plant.robot import quat_matrix
+
+from .plan import Move, SweepPath, SweepPlan
 
 __all__ = [
     "DEFAULT_BIN_LENGTH",
@@ -60,13 +72,11 @@ DEFAULT_TARE_CLEARANCE = 1e-3  # m above the surface for a tick to count as in t
 DEFAULT_STIFFNESS = 2000.0
 
 
-def palpation_params(stiffness: float = DEFAULT_STIFFNESS, **kw):
+def palpation_params(stiffness: float = DEFAULT_STIFFNESS, **kw: Any) -> ControllerParams:
     """Controller settings for position-controlled palpation: the default
     :class:`~rmis.control.ControllerParams` with a stiffer admittance (``stiffness`` N/m on
     every axis, critically damped), so the probe holds its indentation. ``kw`` override fields.
     """
-    from rmis.control import ControllerParams
-
     k = positive(stiffness, "stiffness")
     return ControllerParams(stiffness=(k, k, k), **kw)
 
@@ -100,7 +110,7 @@ class SweepRecord:
     counts: np.ndarray
     length: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("t", "positions", "tip", "normals", "force", "wrench", "counts", "length"):
             object.__setattr__(self, name, frozen(np.asarray(getattr(self, name))))
 
@@ -148,7 +158,7 @@ class Execution:
     def __iter__(self) -> Iterator[SweepRecord]:
         return iter(self.records)
 
-    def __getitem__(self, i) -> SweepRecord:
+    def __getitem__(self, i: int) -> SweepRecord:
         return self.records[i]
 
     @property
@@ -180,45 +190,17 @@ class Execution:
 # ============================================================================ trajectories
 
 
-def _resample(points: np.ndarray, speed: float, dt: float):
-    """A polyline traversed at ``speed``: per-tick positions, arc lengths and the segment
-    parameter (index + fraction) of each, so normals can be interpolated the same way."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    n = max(math.ceil(s[-1] / (speed * dt) - 1e-9), 1)
-    ss = np.linspace(0.0, s[-1], n + 1)[1:]  # the tick's end position; tick 0 moves already
-    pos = np.column_stack([np.interp(ss, s, points[:, i]) for i in range(3)])
-    return pos, ss, s
-
-
-def _interp_normals(ss: np.ndarray, s: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    n = np.column_stack([np.interp(ss, s, normals[:, i]) for i in range(3)])
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
-
-
 def _move_normals(move: Move, before: SweepPath | None, after: SweepPath | None) -> np.ndarray:
     """Normals along a move's points: blended from the path it leaves to the one it joins."""
-    na = before.normals[-1] if before is not None else after.normals[0]
-    nb = after.normals[0] if after is not None else before.normals[-1]
+    ends = [p for p in (before, after) if p is not None]
+    na = before.normals[-1] if before is not None else ends[0].normals[0]
+    nb = after.normals[0] if after is not None else ends[0].normals[-1]
     seg = np.linalg.norm(np.diff(move.points, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     f = s / s[-1] if s[-1] > 0 else np.zeros_like(s)
     n = (1 - f)[:, None] * na + f[:, None] * nb
     norm = np.linalg.norm(n, axis=1, keepdims=True)
     return np.where(norm > 1e-9, n / np.where(norm > 1e-9, norm, 1.0), np.array([0, 0, 1.0]))
-
-
-def _rotations(quat: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices of (N, 4) xyzw quaternions."""
-    x, y, z, w = quat.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=1,
-    )
 
 
 def _bin_means(index: np.ndarray, n_bins: int, values: np.ndarray) -> np.ndarray:
@@ -238,8 +220,8 @@ def _bin_means(index: np.ndarray, n_bins: int, values: np.ndarray) -> np.ndarray
 
 def execute_plan(
     plan: SweepPlan,
-    plant,
-    controller=None,
+    plant: Any,
+    controller: RcmImpedanceController | None = None,
     *,
     speed: float = DEFAULT_SPEED,
     travel_speed: float = DEFAULT_TRAVEL_SPEED,
@@ -247,7 +229,7 @@ def execute_plan(
     dwell: float = DEFAULT_DWELL,
     tare: bool = True,
     tare_clearance: float = DEFAULT_TARE_CLEARANCE,
-    surface=None,
+    surface: Any = None,
     progress: Callable[[float], None] | None = None,
 ) -> Execution:
     """Execute ``plan`` through ``controller`` on ``plant`` and record every sweep path.
@@ -272,8 +254,6 @@ def execute_plan(
 
     Returns an :class:`Execution`; a controller fault ends it early (``fault`` says why).
     """
-    from rmis.control import RcmImpedanceController
-
     if not isinstance(plan, SweepPlan):
         raise ValueError(f"plan: must be a SweepPlan, got {type(plan).__name__}")
     speed = positive(speed, "speed")
@@ -283,7 +263,7 @@ def execute_plan(
     dwell = non_negative(dwell, "dwell")
     tare_clearance = non_negative(tare_clearance, "tare_clearance")
     if controller is None:
-        controller = RcmImpedanceController.from_plant(plant, params=palpation_params())
+        controller = controller_for(plant, params=palpation_params())
     if not math.isclose(controller.dt, plant.dt, rel_tol=1e-12):
         raise ValueError(f"controller: its dt ({controller.dt}) differs from the plant's")
     surface = plant.phantom.surface if surface is None else surface
@@ -298,7 +278,7 @@ def execute_plan(
     start = segments[0].points[0] + radius * paths[0].normals[0]
     top = max(float(here[2]), float(start[2]))
     transit = np.array([here, [here[0], here[1], top], [start[0], start[1], top], start])
-    pos, _, _ = _resample(transit, travel_speed, dt)
+    pos = resample(transit, travel_speed, dt).positions[1:]
 
     def in_air(ball_bottom: np.ndarray) -> np.ndarray:
         if not tare:
@@ -307,72 +287,56 @@ def execute_plan(
         with np.errstate(invalid="ignore"):
             return ~np.isfinite(h) | (ball_bottom[:, 2] - h > tare_clearance)
 
-    planned = [("move", None, pos, None, None, 0, in_air(pos - [0.0, 0.0, radius]))]
+    planned = [_Leg(None, pos, air=in_air(pos - [0.0, 0.0, radius]))]
     for i, seg in enumerate(segments):
         if isinstance(seg, SweepPath):
-            pos, ss, s = _resample(seg.points, speed, dt)
-            nrm = _interp_normals(ss, s, seg.normals)
-            hold = round(dwell / dt)
+            r = resample(seg.points, speed, dt)
+            nrm = _unit(r.along(seg.normals)[1:])
             first = seg.points[0] + radius * seg.normals[0]
-            planned.append(("path", seg, pos + radius * nrm, nrm, ss, hold, first))
+            hold = np.repeat(first[None, :], round(dwell / dt), axis=0)
+            centre = np.vstack([hold, r.positions[1:] + radius * nrm])
+            planned.append(_Leg(seg, centre, normals=nrm, length=r.length[1:], hold=len(hold)))
         else:
             k = i // 2  # moves[k] lies between paths[k - 1] and paths[k]
             before = paths[k - 1] if k >= 1 else None
             after = paths[k] if k < len(paths) else None
-            mn = _move_normals(seg, before, after)
-            pos, ss, s = _resample(seg.points, travel_speed, dt)
-            nrm = _interp_normals(ss, s, mn)
-            planned.append(("move", seg, pos + radius * nrm, nrm, ss, 0, in_air(pos)))
-    total_ticks = sum(len(p[2]) + p[5] for p in planned)
+            r = resample(seg.points, travel_speed, dt)
+            nrm = _unit(r.along(_move_normals(seg, before, after))[1:])
+            pos = r.positions[1:]
+            planned.append(_Leg(seg, pos + radius * nrm, air=in_air(pos)))
+    total_ticks = sum(len(leg.centre) for leg in planned)
 
     controller.reset()
-    state = plant.state
-    step_ctrl, step_plant = controller.step, plant.step
     bias = np.zeros(6)
     records: list[SweepRecord] = []
-    done = 0
-    sweep_ticks = travel_ticks = 0
+    done = sweep_ticks = travel_ticks = 0
     max_rcm = 0.0
     fault, reason = "none", ""
-    for kind, seg, centre, nrm, ss, hold, extra in planned:
-        n = len(centre)
-        if kind == "move":
-            air = extra
-            wsum = np.zeros(6)
-            n_air = 0
-            for k in range(n):
-                state = step_plant(step_ctrl(centre[k], state.wrench, state.q))
-                if air[k]:
-                    w = state.wrench
-                    if w[0] == w[0]:  # not a dropout (NaN)
-                        wsum += w
-                        n_air += 1
-            if n_air:
-                bias = wsum / n_air
+    for leg in planned:
+        n = len(leg.centre)
+        trajectory = Trajectory(t=np.arange(n) * dt, positions=leg.centre)
+        log = run(plant, controller, trajectory, reset=False)
+        if leg.air is not None:
+            w = log.wrench[leg.air]
+            w = w[w[:, 0] == w[:, 0]]  # not a dropout (NaN)
+            if len(w):
+                bias = w.sum(axis=0) / len(w)
             travel_ticks += n
         else:
-            for _ in range(hold):
-                state = step_plant(step_ctrl(extra, state.wrench, state.q))
-            tip = np.empty((n, 3))
-            quat = np.empty((n, 4))
-            wrench = np.empty((n, 6))
-            tt = np.empty(n)
-            for k in range(n):
-                state = step_plant(step_ctrl(centre[k], state.wrench, state.q))
-                tip[k] = state.tip_position
-                quat[k] = state.tip_orientation
-                wrench[k] = state.wrench
-                tt[k] = state.t
-                if state.rcm_error > max_rcm:
-                    max_rcm = state.rcm_error
-            sweep_ticks += n + hold
-            records.append(_record(seg, tt, tip, quat, wrench - bias, nrm, ss, radius, bin_length))
-        done += n + hold
+            assert isinstance(leg.segment, SweepPath)
+            assert leg.normals is not None and leg.length is not None
+            rec = _tail(log, leg.hold)
+            if len(rec.t):
+                max_rcm = max(max_rcm, float(np.max(rec.rcm_error)))
+            sweep_ticks += n
+            records.append(
+                _record(leg.segment, rec, bias, leg.normals, leg.length, radius, bin_length)
+            )
+        done += n
         if progress is not None:
             progress(done / total_ticks)
-        st = controller.state
-        if st.mode == "fault":
-            fault, reason = st.fault, st.fault_reason
+        if log.fault != "none":
+            fault, reason = log.fault, log.fault_reason
             break
     retractions = controller.state.retractions
     return Execution(
@@ -392,10 +356,58 @@ def execute_plan(
     )
 
 
-def _record(path, t, tip, quat, wrench_sensor, normals, ss, radius, bin_length) -> SweepRecord:
-    """Per-tick measurements of one path → a (decimated) :class:`SweepRecord`."""
+@dataclass(frozen=True, eq=False)
+class _Leg:
+    """One segment as the loop drives it: per-tick desired ball centres (the path's dwell at its
+    first point first), and what is needed to record it (a path) or tare on it (a move)."""
+
+    segment: Move | SweepPath | None  # None: the transit from where the tip starts
+    centre: np.ndarray  # (hold + K, 3)
+    air: np.ndarray | None = None  # a move's ticks with the probe in the air (the tare)
+    normals: np.ndarray | None = None  # a path's (K, 3) normals along it
+    length: np.ndarray | None = None  # a path's (K,) commanded path length
+    hold: int = 0  # a path's dwell ticks
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+@dataclass(frozen=True, eq=False)
+class _Ticks:
+    """The recorded ticks of a path (its dwell dropped)."""
+
+    t: np.ndarray
+    tip: np.ndarray
+    quat: np.ndarray
+    wrench: np.ndarray
+    rcm_error: np.ndarray
+
+
+def _tail(log: RunLog, hold: int) -> _Ticks:
+    return _Ticks(
+        log.t[hold:],
+        log.tip_position[hold:],
+        log.tip_orientation[hold:],
+        log.wrench[hold:],
+        log.rcm_error[hold:],
+    )
+
+
+def _record(
+    path: SweepPath,
+    ticks: _Ticks,
+    bias: np.ndarray,
+    normals: np.ndarray,
+    ss: np.ndarray,
+    radius: float,
+    bin_length: float | None,
+) -> SweepRecord:
+    """Per-tick measurements of one path, less the tare ``bias`` → a (decimated) record."""
+    t, tip = ticks.t, ticks.tip
+    wrench_sensor = ticks.wrench - bias
     good = np.isfinite(wrench_sensor).all(axis=1)  # dropouts carry no force
-    rot = _rotations(quat)
+    rot = quat_matrix(ticks.quat)
     force = np.einsum("nij,nj->ni", rot, wrench_sensor[:, :3])
     torque = np.einsum("nij,nj->ni", rot, wrench_sensor[:, 3:])
     wrench = np.column_stack([force, torque])

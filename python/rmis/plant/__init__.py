@@ -1,7 +1,8 @@
 """The test plant: UR5e with palpation tool and trocar, tissue phantoms, contact model, sensor.
 
 ``load_phantom`` builds a :class:`Phantom` from a built-in name, a spec file or a dict;
-:class:`Plant` runs the 500 Hz loop (PyBullet arm, :class:`ContactModel`, :class:`ForceSensor`);
+:class:`Plant` runs the 500 Hz loop (PyBullet arm, :class:`ContactModel`, :class:`ForceSensor`;
+its FK/IK are the KDL kinematics of ``rmis.plant.robot.kinematics_from_urdf``);
 ``show`` writes the pictures of ``rmis plant show``. See docs/plant.md.
 
 The PyBullet parts (``Plant``, ``PlantConfig``, ``PlantState``, the render functions) load on
@@ -11,11 +12,18 @@ first use, so ``import rmis.plant.materials`` and friends stay light.
 from __future__ import annotations
 
 from importlib import import_module
+from typing import Any
 
 from rmis.plant.contact import ContactModel, ContactParams
 from rmis.plant.materials import PRESETS, Material, material_from_spec
 from rmis.plant.phantom import Phantom, load_phantom, phantom_from_dict
-from rmis.plant.robot import Chain, ik, load_chain, rcm_error, tool_urdf, tool_urdf_path
+from rmis.plant.robot import (
+    kinematics_from_urdf,
+    load_chain,
+    rcm_error,
+    tool_urdf,
+    tool_urdf_path,
+)
 from rmis.plant.sensor import ForceSensor, SensorSpec, sensor_spec_from_dict
 from rmis.plant.surfaces import Cylinder, MeshSurface, Plane, SphereCap, Surface
 from rmis.plant.tumours import Disc, Ellipsoid, ExtrudedPolygon, MeshTumour, Tumour
@@ -31,7 +39,6 @@ _LAZY = {
 
 __all__ = [
     "PRESETS",
-    "Chain",
     "ContactModel",
     "ContactParams",
     "Cylinder",
@@ -51,7 +58,7 @@ __all__ = [
     "SphereCap",
     "Surface",
     "Tumour",
-    "ik",
+    "kinematics_from_urdf",
     "load_chain",
     "load_phantom",
     "material_from_spec",
@@ -66,7 +73,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'rmis.plant' has no attribute {name!r}")

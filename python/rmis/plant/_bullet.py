@@ -11,10 +11,11 @@ import contextlib
 import ctypes
 import os
 import sys
+from collections.abc import Iterator
 
 
 @contextlib.contextmanager
-def _silenced(fds=(1, 2)):
+def _silenced(fds: tuple[int, ...] = (1, 2)) -> Iterator[None]:
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(AttributeError, ValueError):
             stream.flush()

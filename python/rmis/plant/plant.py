@@ -23,17 +23,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from rmis import _core
+from rmis._validate import finite_array, integer, number, positive
 from rmis.plant._bullet import connect_direct, pybullet
 from rmis.plant.contact import ContactModel, ContactParams
 from rmis.plant.phantom import Phantom, load_phantom
 from rmis.plant.robot import (
     DEFAULT_SHAFT_LENGTH,
     JOINT_NAMES,
-    Chain,
-    ik,
+    check_shaft_length,
+    joint_specs,
+    load_chain,
+    quat_rows,
     rcm_error,
     tool_urdf_path,
 )
@@ -45,16 +51,8 @@ __all__ = ["HOME_SEED", "Plant", "PlantConfig", "PlantState"]
 HOME_SEED = (0.0, -1.36, 1.76, -1.97, -math.pi / 2, 0.0)
 
 
-def _vec(value, n: int, name: str) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {n} numbers, got {value!r}") from None
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return tuple(float(v) for v in arr)
+def _vec(value: Any, n: int, name: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in finite_array(value, name, (n,)))
 
 
 @dataclass(frozen=True)
@@ -82,36 +80,24 @@ class PlantConfig:
     solver_iterations: int = 50
     gravity: float = 9.81
 
-    def __post_init__(self):
-        try:
-            length = float(self.shaft_length)
-        except (TypeError, ValueError):
-            raise ValueError(f"shaft_length must be a number, got {self.shaft_length!r}") from None
-        if not (0.05 <= length <= 0.6):
-            raise ValueError(f"shaft_length must be in [0.05, 0.6] m, got {self.shaft_length}")
+    def __post_init__(self) -> None:
+        check_shaft_length(self.shaft_length)
         if self.trocar is not None:
             object.__setattr__(self, "trocar", _vec(self.trocar, 3, "trocar"))
         object.__setattr__(
             self, "phantom_position", _vec(self.phantom_position, 3, "phantom_position")
         )
-        for name, lo in (("trocar_height", 0.0), ("dt", 0.0), ("home_clearance", 0.0)):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > lo):
-                raise ValueError(f"{name} must be a finite number > {lo}, got {v!r}")
-        if self.dt > 0.01:
-            raise ValueError(f"dt must be <= 0.01 s for a stable servo loop, got {self.dt}")
+        for name in ("trocar_height", "dt", "home_clearance"):
+            positive(getattr(self, name), name, strict=True)
+        number(self.dt, "dt", maximum=0.01)  # a stable servo loop
         for name in ("phantom_yaw", "gravity"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
-        if not (0.0 < self.position_gain <= 1.0):
-            raise ValueError(f"position_gain must be in (0, 1], got {self.position_gain}")
-        if not (0.0 <= self.velocity_gain <= 2.0):
-            raise ValueError(f"velocity_gain must be in [0, 2], got {self.velocity_gain}")
-        if not (isinstance(self.solver_iterations, int) and self.solver_iterations >= 1):
-            raise ValueError(f"solver_iterations must be an int >= 1, got {self.solver_iterations}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise ValueError(f"seed must be an int, got {self.seed!r}")
+            number(getattr(self, name), name, strict=True)
+        gain = number(self.position_gain, "position_gain", strict=True)
+        if not 0.0 < gain <= 1.0:
+            raise ValueError(f"position_gain: must be in (0, 1], got {self.position_gain!r}")
+        number(self.velocity_gain, "velocity_gain", minimum=0.0, maximum=2.0)
+        integer(self.solver_iterations, "solver_iterations", 1)
+        integer(self.seed, "seed")
         if self.sensor is not None:
             object.__setattr__(self, "sensor", sensor_spec_from_dict(self.sensor, "sensor"))
 
@@ -141,11 +127,16 @@ class Plant:
     ``with Plant(...) as plant:``.
     """
 
-    def __init__(self, phantom, config: PlantConfig | None = None, contact_params=None):
+    def __init__(
+        self,
+        phantom: Any,
+        config: PlantConfig | None = None,
+        contact_params: ContactParams | None = None,
+    ) -> None:
         self.config = config = PlantConfig() if config is None else config
         if not isinstance(config, PlantConfig):
-            raise ValueError(f"config must be a PlantConfig, got {type(config).__name__}")
-        self.phantom: Phantom = phantom if isinstance(phantom, Phantom) else load_phantom(phantom)
+            raise ValueError(f"config: must be a PlantConfig, got {type(config).__name__}")
+        self.phantom: Phantom = load_phantom(phantom, name="phantom")
         self.contact = ContactModel(
             self.phantom, ContactParams() if contact_params is None else contact_params
         )
@@ -177,16 +168,18 @@ class Plant:
         below = self.phantom.surface.height(self.trocar[None, :2])[0]
         if np.isfinite(below) and self.trocar[2] < below + config.home_clearance + 0.005:
             raise ValueError(
-                f"trocar {self.trocar.tolist()} must be at least home_clearance + 5 mm above the "
+                f"trocar: {self.trocar.tolist()} must be at least home_clearance + 5 mm above the "
                 f"surface under it (z = {below:.4f} m)"
             )
 
         # The URDF's ball is the contact model's probe, whatever radius the caller chose.
-        self.urdf_path = tool_urdf_path(self.shaft_length, self._ball_radius)
-        self.chain = Chain.from_urdf(self.urdf_path, tip="tip")
-        self.lower, self.upper = self.chain.lower.copy(), self.chain.upper.copy()
-        self.velocity_limit = self.chain.velocity.copy()
-        self.effort = self.chain.effort.copy()
+        self.urdf_path: Path = tool_urdf_path(self.shaft_length, self._ball_radius)
+        joints = load_chain(self.urdf_path, tip="tip")
+        #: The arm's kinematics (KDL, base frame): the FK/IK of :meth:`fk`, :meth:`ik`.
+        self.kinematics = _core.control.Kinematics(joint_specs(joints))
+        self.lower, self.upper = self.kinematics.lower.copy(), self.kinematics.upper.copy()
+        self.velocity_limit = self.kinematics.velocity_limit.copy()
+        self.effort = np.array([j.effort for j in joints if j.movable])
 
         self.client = connect_direct()
         cl = self.client
@@ -218,6 +211,9 @@ class Plant:
 
         # Hot-loop bindings: BulletClient builds a partial on every attribute access.
         cid = cl._client
+        self._effort_list = [float(e) for e in self.effort]
+        self._kp = [float(config.position_gain)] * 6
+        self._kd = [float(config.velocity_gain)] * 6
         self._motor = lambda target, velocity: pybullet.setJointMotorControlArray(
             self.robot,
             self.joint_indices,
@@ -229,9 +225,6 @@ class Plant:
             velocityGains=self._kd,
             physicsClientId=cid,
         )
-        self._effort_list = [float(e) for e in self.effort]
-        self._kp = [float(config.position_gain)] * 6
-        self._kd = [float(config.velocity_gain)] * 6
         self._cid = cid
         self._vmax_step = [float(v) * self.dt for v in self.velocity_limit]
 
@@ -281,23 +274,22 @@ class Plant:
         return self.ik(tip, axis=(0.0, 0.0, -1.0), q0=HOME_SEED)
 
     # ------------------------------------------------------------------ frames
-    def to_world(self, p) -> np.ndarray:
+    def to_world(self, p: Any) -> np.ndarray:
         """Phantom-frame point(s) (3,) or (N, 3) to the world (robot base) frame."""
         p = np.asarray(p, dtype=np.float64)
         return p @ self.world_from_phantom[:3, :3].T + self.world_from_phantom[:3, 3]
 
-    def to_phantom(self, p) -> np.ndarray:
+    def to_phantom(self, p: Any) -> np.ndarray:
         """World point(s) (3,) or (N, 3) to the phantom frame."""
         p = np.asarray(p, dtype=np.float64)
         return (p - self.world_from_phantom[:3, 3]) @ self.world_from_phantom[:3, :3]
 
-    def fk(self, q) -> np.ndarray:
-        """4x4 tip (ball centre) pose in the phantom frame for joint angles ``q`` (numpy FK)."""
-        t = self.chain.fk(q)
-        out = np.linalg.inv(self.world_from_phantom) @ t
-        return out
+    def fk(self, q: Any) -> np.ndarray:
+        """4x4 tip (ball centre) pose in the phantom frame for joint angles ``q`` (KDL)."""
+        t = self.kinematics.fk(np.asarray(q, dtype=np.float64))
+        return np.linalg.inv(self.world_from_phantom) @ t
 
-    def ik(self, tip_position, axis=None, q0=None) -> np.ndarray:
+    def ik(self, tip_position: Any, axis: Any = None, q0: Any = None) -> np.ndarray:
         """Joint angles putting the ball centre at ``tip_position`` (phantom frame).
 
         The shaft passes through the trocar unless ``axis`` (the shaft direction, from the robot
@@ -307,15 +299,16 @@ class Plant:
         if axis is None:
             d = tip - self.trocar
             if np.linalg.norm(d) < 1e-6:
-                raise ValueError("tip_position coincides with the trocar: no shaft direction")
+                raise ValueError("tip_position: coincides with the trocar (no shaft direction)")
             axis = d
         axis = np.asarray(_vec(axis, 3, "axis"))
         rot = self.world_from_phantom[:3, :3]
         seed = self.home_q if q0 is None else q0
-        return ik(self.chain, self.to_world(tip), rot @ axis, q0=seed)
+        q0 = np.asarray(seed, dtype=np.float64)
+        return self.kinematics.ik(self.to_world(tip), rot @ axis, q0)
 
     # ------------------------------------------------------------------ the loop
-    def reset(self, q0=None) -> PlantState:
+    def reset(self, q0: Any = None) -> PlantState:
         """Joints at ``q0`` (default home) at rest, t = 0, contact history cleared, sensor tared.
 
         The sensor is re-seeded from ``config.seed``, so a reset plant repeats its run exactly.
@@ -347,23 +340,23 @@ class Plant:
         self.state = self._observe()
         return self.state
 
-    def _check_q(self, q, name: str) -> np.ndarray:
+    def _check_q(self, q: Any, name: str) -> np.ndarray:
         try:
             a = np.asarray(q, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"{name} must be 6 joint angles (rad), got {q!r}") from None
+            raise ValueError(f"{name}: must be 6 joint angles (rad), got {q!r}") from None
         # One comparison settles the usual case; NaN fails it and is diagnosed below.
         if a.shape == (6,) and ((a >= self.lower) & (a <= self.upper)).all():
             return a
         if a.shape != (6,):
-            raise ValueError(f"{name} must have shape (6,), got {a.shape}")
+            raise ValueError(f"{name}: must have shape (6,), got {a.shape}")
         if not np.isfinite(a).all():
-            raise ValueError(f"{name} must be finite, got {a.tolist()}")
+            raise ValueError(f"{name}: must be finite, got {a.tolist()}")
         if (a < self.lower).any() or (a > self.upper).any():
-            raise ValueError(f"{name} is outside the joint limits [-2 pi, 2 pi]: {a.tolist()}")
+            raise ValueError(f"{name}: must be within the joint limits [-2 pi, 2 pi]: {a.tolist()}")
         return a
 
-    def step(self, q_cmd) -> PlantState:
+    def step(self, q_cmd: Any) -> PlantState:
         """Advance one tick toward the joint command ``q_cmd`` (6,) and return the new state."""
         q_cmd = self._check_q(q_cmd, "q_cmd")
         # A real UR servo never exceeds its joint speeds: the set-point slews toward the command
@@ -430,15 +423,7 @@ class Plant:
         # The sensor frame has the tip frame's orientation; express F and its moment about the
         # sensor origin (the ball centre is shaft_length along the sensor z) in it.
         x, y, z, w = qw
-        r00 = 1 - 2 * (y * y + z * z)
-        r01 = 2 * (x * y - z * w)
-        r02 = 2 * (x * z + y * w)
-        r10 = 2 * (x * y + z * w)
-        r11 = 1 - 2 * (x * x + z * z)
-        r12 = 2 * (y * z - x * w)
-        r20 = 2 * (x * z - y * w)
-        r21 = 2 * (y * z + x * w)
-        r22 = 1 - 2 * (x * x + y * y)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = quat_rows(x, y, z, w)
         gx, gy, gz = self._force_world
         fsx = r00 * gx + r10 * gy + r20 * gz
         fsy = r01 * gx + r11 * gy + r21 * gz
@@ -489,8 +474,8 @@ class Plant:
     def rcm_error(self, state: PlantState | None = None) -> float:
         """Distance (m) from the trocar to the shaft line of ``state`` (default: the latest)."""
         st = self.state if state is None else state
-        x, y, z, w = st.tip_orientation
-        axis = np.array([2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)])
+        rows = quat_rows(*st.tip_orientation)
+        axis = np.array([rows[0][2], rows[1][2], rows[2][2]])
         start = st.tip_position - self.shaft_length * axis
         return rcm_error(self.trocar, start, st.tip_position)
 
@@ -507,8 +492,8 @@ class Plant:
     def __enter__(self) -> Plant:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def __del__(self):
+    def __del__(self) -> None:
         self.close()

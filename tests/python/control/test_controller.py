@@ -12,10 +12,18 @@ import pybullet
 import pytest
 from pybullet_utils.bullet_client import BulletClient
 
-from rmis.control import ControllerParams, ControllerState, RcmImpedanceController
+from rmis import _core
+from rmis.control import (
+    ControllerParams,
+    ControllerState,
+    RcmImpedanceController,
+    check_trocar,
+    controller_for,
+)
 from rmis.plant.contact import ContactParams
+from rmis.plant.phantom import load_phantom
 from rmis.plant.plant import Plant, PlantConfig
-from rmis.plant.robot import bullet_link_poses, load_chain, tool_urdf_path
+from rmis.plant.robot import bullet_link_poses, kinematics_from_urdf, load_chain, tool_urdf_path
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -38,7 +46,7 @@ def plant():
 
 def test_kdl_fk_equals_pybullet_live_for_random_configurations():
     urdf = tool_urdf_path()
-    ctrl = RcmImpedanceController.from_urdf(urdf, trocar=(0.0, 0.0, 1.0))
+    ctrl = RcmImpedanceController(kinematics_from_urdf(urdf, tip="tip"), trocar=(0.0, 0.0, 1.0))
     client = BulletClient(connection_mode=pybullet.DIRECT)
     try:
         body = client.loadURDF(
@@ -80,8 +88,8 @@ def test_committed_fixture_is_what_the_exporter_writes_now(tmp_path):
     assert out.read_text() == committed
 
 
-def test_from_plant_uses_the_plants_urdf_frame_and_trocar(plant):
-    ctrl = RcmImpedanceController.from_plant(plant)
+def test_controller_for_uses_the_plants_kinematics_frame_and_trocar(plant):
+    ctrl = controller_for(plant)
     assert ctrl.joint_names == tuple(j.name for j in load_chain(plant.urdf_path) if j.movable)
     assert np.allclose(ctrl.trocar, plant.trocar)
     assert ctrl.dt == plant.dt
@@ -94,7 +102,7 @@ def test_from_plant_uses_the_plants_urdf_frame_and_trocar(plant):
 
 def test_first_step_holds_the_home_pose_and_reports_state(plant):
     s = plant.reset()
-    ctrl = RcmImpedanceController.from_plant(plant)
+    ctrl = controller_for(plant)
     assert ctrl.mode == "idle"
     q = ctrl.step(s.tip_position, np.zeros(6), s.q)
     st = ctrl.state
@@ -109,7 +117,7 @@ def test_first_step_holds_the_home_pose_and_reports_state(plant):
 
 def test_task_frame_positions_round_trip_through_the_base_frame(plant):
     s = plant.reset()
-    ctrl = RcmImpedanceController.from_plant(plant)
+    ctrl = controller_for(plant)
     target = s.tip_position + np.array([0.002, -0.001, -0.001])
     q = s.q
     for _ in range(200):  # perfect servo: the command is the next measurement
@@ -132,7 +140,7 @@ def test_task_frame_positions_round_trip_through_the_base_frame(plant):
 )
 def test_bad_step_input_raises_value_error_naming_the_argument(plant, args, name):
     s = plant.reset()
-    ctrl = RcmImpedanceController.from_plant(plant)
+    ctrl = controller_for(plant)
     x, w, q = args
     with pytest.raises(ValueError, match=rf"^{name}"):
         ctrl.step(x, w, s.q if q is None else q)
@@ -143,13 +151,11 @@ def test_bad_step_input_raises_value_error_naming_the_argument(plant, args, name
 
 def test_trocar_inside_the_tissue_is_rejected(plant):
     with pytest.raises(ValueError, match=r"^trocar: .* inside the tissue"):
-        RcmImpedanceController.from_plant(plant, trocar=(0.0, 0.0, -0.004))
+        controller_for(plant, trocar=(0.0, 0.0, -0.004))
     with pytest.raises(ValueError, match=r"^trocar: .* inside the tissue"):
-        RcmImpedanceController.from_urdf(
-            plant.urdf_path, trocar=(0.005, 0.0, 0.0), phantom="planar"
-        )
+        check_trocar(load_phantom("planar"), (0.005, 0.0, 0.0))
     with pytest.raises(ValueError, match=r"^trocar"):
-        RcmImpedanceController.from_plant(plant, trocar=(0.0, math.nan, 0.1))
+        controller_for(plant, trocar=(0.0, math.nan, 0.1))
 
 
 @pytest.mark.parametrize(
@@ -165,7 +171,7 @@ def test_trocar_inside_the_tissue_is_rejected(plant):
 )
 def test_bad_parameter_values_are_named(plant, kw, name):
     with pytest.raises(ValueError, match=rf"^{re_escape(name)}"):
-        RcmImpedanceController.from_plant(plant, params=ControllerParams(**kw))
+        controller_for(plant, params=ControllerParams(**kw))
 
 
 def test_bad_parameter_shapes_are_named():
@@ -183,6 +189,21 @@ def test_light_contact_regulates_force_along_z():
     p = ControllerParams.light_contact(0.25)
     assert p.stiffness[2] == 0.0 and p.force_reference == (0.0, 0.0, 0.25)
     assert p.stiffness[:2] == (400.0, 400.0) and p.damping[2] > 0
+
+
+def test_params_defaults_and_fields_are_the_cpp_structs():
+    core = _core.control.ControllerParams()
+    p = ControllerParams()
+    for name in core.FIELDS:
+        if name in ("dt", "trocar", "task_rotation", "admittance", "max_insertion"):
+            continue
+        assert np.array_equal(np.asarray(getattr(p, name)), np.asarray(getattr(core, name))), name
+    assert p.mass == tuple(core.admittance.mass) and p.stiffness == tuple(core.admittance.stiffness)
+    with pytest.raises(ValueError, match=r"^force_limit"):
+        bad = p.to_core(0.002, np.zeros(3), np.eye(3))
+        bad.force_limit = -1.0
+        bad.validate()
+    assert repr(_core.control.Mode.tracking) == "<Mode.tracking: 1>"
 
 
 def re_escape(s: str) -> str:

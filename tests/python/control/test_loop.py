@@ -14,6 +14,7 @@ from rmis.control import (
     RunLog,
     TouchOperator,
     Trajectory,
+    controller_for,
     run,
 )
 from rmis.plant.contact import ContactParams
@@ -54,7 +55,7 @@ def planar():
 @pytest.fixture(scope="module")
 def sweep_log(planar):
     traj = _sweep(planar, 6.5)
-    ctrl = RcmImpedanceController.from_plant(planar, params=ControllerParams.light_contact(F_REF))
+    ctrl = controller_for(planar, params=ControllerParams.light_contact(F_REF))
     return traj, run(planar, ctrl, traj)
 
 
@@ -86,7 +87,7 @@ def test_rcm_error_stays_below_a_tenth_of_a_millimetre_on_the_builtin_phantoms(n
         plant.reset()
         op = TouchOperator(seed=1, scale=0.8)
         traj = op.sweep_surface(plant.phantom, plant.state.tip_position, speed=10e-3).head(4.0)
-        ctrl = RcmImpedanceController.from_plant(plant, params=ControllerParams.light_contact())
+        ctrl = controller_for(plant, params=ControllerParams.light_contact())
         log = run(plant, ctrl, traj)
     assert log.fault == "none"
     assert log.in_contact.any()
@@ -97,7 +98,7 @@ def test_runs_are_deterministic(planar):
     traj = _sweep(planar, 1.2)
     logs = []
     for _ in range(2):
-        ctrl = RcmImpedanceController.from_plant(planar, params=ControllerParams.light_contact())
+        ctrl = controller_for(planar, params=ControllerParams.light_contact())
         logs.append(run(planar, ctrl, traj))
     a, b = logs
     for name in ("q", "q_command", "tip_position", "wrench", "force", "rcm_error", "mode"):
@@ -106,7 +107,7 @@ def test_runs_are_deterministic(planar):
 
 def test_log_round_trips_through_npz_and_csv(planar, tmp_path):
     traj = _sweep(planar, 0.2)
-    ctrl = RcmImpedanceController.from_plant(planar)
+    ctrl = controller_for(planar)
     log = run(planar, ctrl, traj)
     back = RunLog.from_npz(log.to_npz(tmp_path / "log.npz"))
     assert np.array_equal(back.q, log.q) and np.array_equal(back.mode, log.mode)
@@ -121,7 +122,7 @@ def test_log_round_trips_through_npz_and_csv(planar, tmp_path):
 
 
 def test_run_rejects_bad_trajectories(planar):
-    ctrl = RcmImpedanceController.from_plant(planar)
+    ctrl = controller_for(planar)
     with pytest.raises(ValueError, match=r"^trajectory"):
         run(planar, ctrl, np.zeros((5, 2)))
     with pytest.raises(ValueError, match=r"^positions"):
@@ -129,7 +130,7 @@ def test_run_rejects_bad_trajectories(planar):
     with pytest.raises(ValueError, match=r"^controller"):
         run(
             planar,
-            RcmImpedanceController.from_urdf(planar.urdf_path, (0, 0, 1), dt=0.001),
+            RcmImpedanceController(planar.kinematics, (0, 0, 1), dt=0.001),
             [[0, 0, 0]],
         )
 
@@ -145,7 +146,7 @@ def test_force_limit_holds_then_retracts_and_overshoots_by_at_most_one_tick():
         op = TouchOperator(seed=0, tremor_amplitude=0.0)
         path = np.array([[-0.012, -0.001, 0.0], [0.012, -0.001, 0.0]])  # across the tumour
         traj = op.follow_path(path, 0.006, start=plant.state.tip_position, speed=10e-3)
-        ctrl = RcmImpedanceController.from_plant(plant, params=ControllerParams(force_limit=limit))
+        ctrl = controller_for(plant, params=ControllerParams(force_limit=limit))
         log = run(plant, ctrl, traj)
     f = np.linalg.norm(log.force, axis=1)
     measured = np.linalg.norm(log.wrench[:, :3], axis=1)
@@ -168,7 +169,7 @@ def test_force_spikes_trigger_retraction_not_a_fault():
     spikes = SensorSpec(noise_std=0.003, spike_rate=2.0, spike_magnitude=3.0)
     with _plant(sensor=spikes) as plant:
         traj = _sweep(plant, 4.0)
-        ctrl = RcmImpedanceController.from_plant(plant, params=ControllerParams.light_contact())
+        ctrl = controller_for(plant, params=ControllerParams.light_contact())
         log = run(plant, ctrl, traj)
     measured = np.linalg.norm(log.wrench[:, :3], axis=1)
     assert (measured > 2.0).any()  # the plant did inject spikes past the limit
@@ -183,7 +184,7 @@ def test_sensor_dropout_faults_and_holds_the_last_command():
     dropouts = SensorSpec(dropout_rate=1.0, dropout_length=3)
     with _plant(sensor=dropouts, seed=3) as plant:
         traj = _sweep(plant, 4.0)
-        ctrl = RcmImpedanceController.from_plant(plant, params=ControllerParams.light_contact())
+        ctrl = controller_for(plant, params=ControllerParams.light_contact())
         log = run(plant, ctrl, traj)
         reason = ctrl.state.fault_reason
     nan_ticks = np.flatnonzero(~np.isfinite(log.wrench).all(axis=1))

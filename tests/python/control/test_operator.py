@@ -113,8 +113,8 @@ def test_sweep_surface_rasters_the_visible_surface_in_light_contact():
         (lambda op: op.follow_path([[0, 0, 0]], 0.001), "path"),
         (lambda op: op.follow_path([[0, 0, 0], [0.01, 0, 0]], -0.001), "depth"),
         (lambda op: op.follow_path([[0, 0, 0], [0.01, 0, 0]], 0.001, speed=0.0), "speed"),
-        (lambda op: op.sweep_surface("planar", (0, 0, math.inf)), "start"),
-        (lambda op: op.sweep_surface("planar", (0, 0, 0.01), margin=0.03), "margin"),
+        (lambda op: op.sweep_surface(load_phantom("planar"), (0, 0, math.inf)), "start"),
+        (lambda op: op.sweep_surface(load_phantom("planar"), (0, 0, 0.01), margin=0.03), "margin"),
         (lambda op: op.drive(np.zeros((4, 2))), "intent"),
     ],
 )

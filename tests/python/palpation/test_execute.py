@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rmis.control import RcmImpedanceController
+from rmis.control import controller_for
 from rmis.palpation import raster_paths
 from rmis.palpation.execute import Execution, SweepRecord, execute_plan, palpation_params
 from rmis.plant import Plant, PlantConfig
@@ -157,7 +157,7 @@ def test_bad_arguments(phantom, plan):
         with pytest.raises(ValueError, match="dwell"):
             execute_plan(plan, plant, dwell=-1.0)
         with pytest.raises(ValueError, match="controller"):
-            ctrl = RcmImpedanceController.from_plant(plant, params=palpation_params())
+            ctrl = controller_for(plant, params=palpation_params())
             ctrl.dt = 0.001
             execute_plan(plan, plant, ctrl)
     with pytest.raises(ValueError, match="stiffness"):

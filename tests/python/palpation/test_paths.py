@@ -1,4 +1,4 @@
-"""FM-1 raster and TL-1 edge-scan paths (rmis.palpation.paths)."""
+"""FM-1 raster and TL-1 edge-scan paths (rmis.palpation.raster, rmis.palpation.edge_scan)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import shapely
 from shapely.geometry import Point, box
 
-from rmis.palpation.paths import (
+from rmis.palpation import (
     CloudSurface,
     SweepPath,
     edge_scan_paths,

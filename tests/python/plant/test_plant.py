@@ -157,7 +157,7 @@ def test_the_arm_feels_the_tissue():
     with Plant("planar", PlantConfig(gravity=0.0), NO_TABLE) as p:
         s = _go(p, [0.008, 0.004, R - 1.5e-3], hold=0.3)[-1]
         torques = np.array([j[3] for j in p.client.getJointStates(p.robot, p.joint_indices)])
-        _, jac = p.chain.jacobian(s.q)
+        jac = p.kinematics.fk_jacobian(s.q).jacobian
         expected = -jac[:3].T @ s.true_force  # world == phantom orientation here
         assert np.abs(expected).max() > 1e-3
         assert np.allclose(torques, expected, atol=0.05 * np.abs(expected).max())
@@ -212,8 +212,8 @@ def test_shaft_length_moves_the_tip_along_the_shaft():
             assert np.allclose(b[:3, 3] - a[:3, 3], 0.10 * a[:3, 2], atol=1e-12)
             # Each plant's own home still puts the ball at the same point above the surface.
             assert np.allclose(short.state.tip_position, long_.state.tip_position, atol=1e-6)
-            flange = long_.chain.fk(long_.home_q, link="flange")
-            tip = long_.chain.fk(long_.home_q)
+            flange = long_.kinematics.fk(long_.home_q, link="flange")
+            tip = long_.kinematics.fk(long_.home_q)
             assert np.linalg.norm(tip[:3, 3] - flange[:3, 3]) == pytest.approx(SENSOR_OFFSET + 0.35)
 
 

@@ -1,4 +1,4 @@
-"""UR5e URDF, tool generation, numpy kinematics, IK and the RCM helper."""
+"""UR5e URDF, tool generation, the KDL kinematics and IK built from it, and the RCM helper."""
 
 from __future__ import annotations
 
@@ -15,11 +15,10 @@ from rmis.plant.robot import (
     BALL_RADIUS,
     JOINT_NAMES,
     SENSOR_OFFSET,
-    Chain,
     arm_urdf_path,
     axis_angle_pose,
     bullet_link_poses,
-    ik,
+    kinematics_from_urdf,
     load_chain,
     pose_matrix,
     quat_matrix,
@@ -133,9 +132,9 @@ def test_pybullet_model_of_the_urdf_matches_published_dh(bullet):
     assert worst_state <= 1e-6
 
 
-def test_numpy_chain_from_urdf_matches_published_dh():
-    chain = Chain.from_urdf(arm_urdf_path())
-    assert chain.names == JOINT_NAMES
+def test_kdl_chain_from_urdf_matches_published_dh():
+    chain = kinematics_from_urdf(arm_urdf_path())
+    assert tuple(chain.joint_names) == JOINT_NAMES
     rng = np.random.default_rng(1)
     for _ in range(100):
         q = rng.uniform(-2 * math.pi, 2 * math.pi, 6)
@@ -143,10 +142,11 @@ def test_numpy_chain_from_urdf_matches_published_dh():
 
 
 def test_urdf_joint_limits_and_masses_are_the_published_ones():
-    chain = Chain.from_urdf(arm_urdf_path())
+    chain = kinematics_from_urdf(arm_urdf_path())
     assert np.allclose(chain.lower, -2 * math.pi) and np.allclose(chain.upper, 2 * math.pi)
-    assert np.allclose(chain.velocity, math.pi)
-    assert chain.effort.tolist() == [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
+    assert np.allclose(chain.velocity_limit, math.pi)
+    effort = [j.effort for j in load_chain(arm_urdf_path()) if j.movable]
+    assert effort == [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
     import xml.etree.ElementTree as ET
 
     root = ET.parse(arm_urdf_path()).getroot()
@@ -186,11 +186,11 @@ def test_shipped_urdf_is_the_generator_output():
 def test_tool_urdf_keeps_arm_and_places_tip_at_shaft_length():
     arm = arm_urdf_path().read_text()
     q = np.array([0.3, -1.2, 1.5, -1.9, -1.4, 0.7])
-    flange = Chain.from_urdf(arm_urdf_path()).fk(q)
+    flange = kinematics_from_urdf(arm_urdf_path()).fk(q)
     for length in (0.2, 0.3, 0.45):
         text = tool_urdf(length)
         assert text.startswith(arm[: arm.rindex("</robot>")])
-        tip = Chain.from_urdf(text, tip="tip").fk(q)
+        tip = kinematics_from_urdf(text, tip="tip").fk(q)
         # The tip frame keeps the flange's orientation and sits along its z.
         assert np.allclose(tip[:3, :3], flange[:3, :3], atol=1e-12)
         offset = flange[:3, :3].T @ (tip[:3, 3] - flange[:3, 3])
@@ -229,9 +229,9 @@ def test_bad_shaft_length_raises(length):
 
 def test_load_chain_errors():
     text = tool_urdf(0.3)
-    with pytest.raises(ValueError, match="nowhere"):
+    with pytest.raises(ValueError, match=r"^tip: .*nowhere"):
         load_chain(text, tip="nowhere")
-    with pytest.raises(ValueError, match="base link"):
+    with pytest.raises(ValueError, match=r"^base: no link"):
         load_chain(text, base="nowhere")
     chain = load_chain(text)
     assert chain[-1].child == "tip" and chain[0].parent == "base_link"
@@ -239,9 +239,10 @@ def test_load_chain_errors():
 
 
 def test_jacobian_matches_finite_differences():
-    chain = Chain.from_urdf(tool_urdf(0.3), tip="tip")
+    chain = kinematics_from_urdf(tool_urdf(0.3), tip="tip")
     q = np.array([0.1, -1.3, 1.6, -1.9, -1.5, 0.4])
-    t0, jac = chain.jacobian(q)
+    fj = chain.fk_jacobian(q)
+    t0, jac = fj.pose, fj.jacobian
     eps = 1e-7
     for k in range(6):
         dq = np.zeros(6)
@@ -254,34 +255,48 @@ def test_jacobian_matches_finite_differences():
 
 
 def test_ik_reaches_position_and_axis():
-    chain = Chain.from_urdf(tool_urdf(0.3), tip="tip")
+    chain = kinematics_from_urdf(tool_urdf(0.3), tip="tip")
     seed = np.array([0.0, -1.5, 1.8, -1.86, -1.57, 0.0])
     start = chain.fk(seed)[:3, 3]
     rng = np.random.default_rng(3)
     for _ in range(10):
         target = start + rng.uniform(-0.05, 0.05, 3)
         axis = np.array([*rng.uniform(-0.3, 0.3, 2), -1.0])
-        q = ik(chain, target, axis=axis, q0=seed)
+        q = chain.ik(target, axis=axis, q0=seed)
         t = chain.fk(q)
         assert np.linalg.norm(t[:3, 3] - target) < 1e-9
         assert np.allclose(t[:3, 2], axis / np.linalg.norm(axis), atol=1e-9)
 
 
 def test_ik_out_of_reach_and_bad_input_raise():
-    chain = Chain.from_urdf(tool_urdf(0.3), tip="tip")
+    chain = kinematics_from_urdf(tool_urdf(0.3), tip="tip")
     seed = np.array([0.0, -1.5, 1.8, -1.86, -1.57, 0.0])
     with pytest.raises(ValueError, match="not reached"):
-        ik(chain, [3.0, 0.0, 0.0], q0=seed)
+        chain.ik([3.0, 0.0, 0.0], q0=seed)
     with pytest.raises(ValueError, match="position"):
-        ik(chain, [np.nan, 0.0, 0.0], q0=seed)
+        chain.ik([np.nan, 0.0, 0.0], q0=seed)
     with pytest.raises(ValueError, match="axis"):
-        ik(chain, [0.4, 0.0, 0.2], axis=[0.0, 0.0, 0.0], q0=seed)
+        chain.ik([0.4, 0.0, 0.2], axis=[0.0, 0.0, 0.0], q0=seed)
     with pytest.raises(ValueError, match="q0"):
-        ik(chain, [0.4, 0.0, 0.2])
-    with pytest.raises(ValueError, match="q must have shape"):
+        chain.ik([0.4, 0.0, 0.2])
+    with pytest.raises(ValueError, match="q: must have 6"):
         chain.fk(np.zeros(5))
     with pytest.raises(ValueError, match="finite"):
         chain.fk([0, 0, np.inf, 0, 0, 0])
+
+
+def test_kdl_fk_equals_pybullet_on_the_fixture():
+    # The committed fixture's PyBullet poses (tools/export_chain_fixture.py), within 1e-9.
+    path = Path(__file__).resolve().parents[2] / "cpp" / "fixtures" / "ur5e_chain.txt"
+    chain = kinematics_from_urdf(tool_urdf_path(), tip="tip")
+    lines = path.read_text().splitlines()
+    samples = [line.split()[1:] for line in lines if line.startswith("sample ")]
+    assert len(samples) >= 100
+    for values in samples:
+        v = np.array([float(x) for x in values])
+        t = chain.fk(v[:6])
+        assert np.abs(t[:3, 3] - v[6:9]).max() <= 1e-9
+        assert np.abs(t[:3, :3] - v[9:].reshape(3, 3)).max() <= 1e-9
 
 
 def test_rcm_error_on_known_lines():

@@ -12,12 +12,15 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from rmis.control.controller import ControllerParams, RcmImpedanceController
-from rmis.control.loop import RunLog, run
+from rmis._validate import integer, positive
+from rmis.control.controller import ControllerParams
+from rmis.control.loop import RunLog, controller_for, run
 from rmis.control.operator import TouchOperator
+from rmis.plant.plant import Plant, PlantConfig
 
 __all__ = ["TeleopResult", "plot_run", "teleop"]
 
@@ -33,12 +36,13 @@ class TeleopResult:
     log_npz: Path
     plot_png: Path
     summary_json: Path
-    summary: dict
+    summary: dict[str, Any]
     log: RunLog
 
 
-def plot_run(log: RunLog, path, title: str = "") -> Path:
+def plot_run(log: RunLog, path: str | Path, title: str = "") -> Path:
     """Tip path (top view), contact force and RCM error of a run, as a PNG."""
+    # matplotlib takes about a second to import: only runs that plot pay for it.
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -79,9 +83,9 @@ def plot_run(log: RunLog, path, title: str = "") -> Path:
 
 
 def teleop(
-    phantom="planar",
+    phantom: Any = "planar",
     seconds: float = 20.0,
-    out_dir="out/teleop",
+    out_dir: str | Path = "out/teleop",
     seed: int = 0,
     *,
     scale: float = 0.5,
@@ -93,18 +97,15 @@ def teleop(
     Writes ``teleop_log.csv``, ``teleop_log.npz``, ``teleop.png`` and ``teleop_summary.json``
     to ``out_dir``. ``seed`` drives the sensor noise and the operator's tremor.
     """
-    from rmis.plant.plant import Plant, PlantConfig
-
-    if not (isinstance(seconds, (int, float)) and np.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"seconds: must be a positive number, got {seconds!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ValueError(f"seed: must be an int, got {seed!r}")
+    seconds = positive(seconds, "seconds", strict=True)
+    seed = integer(seed, "seed")
+    force = positive(force, "force")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     with Plant(phantom, PlantConfig(seed=int(seed))) as plant:
         params = ControllerParams.light_contact(force=force)
-        controller = RcmImpedanceController.from_plant(plant, params=params)
+        controller = controller_for(plant, params=params)
         operator = TouchOperator(scale=scale, tremor_amplitude=tremor_amplitude, seed=int(seed))
         plant.reset()
         trajectory = operator.sweep_surface(plant.phantom, plant.state.tip_position)

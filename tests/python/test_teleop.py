@@ -1,4 +1,4 @@
-"""`rmis.control.teleop`: the demo run writes its log, plot and summary."""
+"""`rmis.pipeline.teleop`: the demo run writes its log, plot and summary."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from rmis.control import RunLog, teleop
+from rmis.control import RunLog
+from rmis.pipeline import teleop
 
 
 def test_teleop_writes_log_plot_and_summary(tmp_path):
@@ -31,5 +32,5 @@ def test_teleop_rejects_bad_arguments(tmp_path):
         teleop(seconds=0.0, out_dir=tmp_path)
     with pytest.raises(ValueError, match=r"^seed"):
         teleop(seconds=1.0, out_dir=tmp_path, seed="x")
-    with pytest.raises(ValueError, match=r"^spec"):
+    with pytest.raises(ValueError, match=r"^phantom"):
         teleop(phantom="no-such-phantom", seconds=1.0, out_dir=tmp_path)
