@@ -9,6 +9,7 @@ import pytest
 
 from rmis.data import shared_data_dir
 from rmis.geometry import (
+    ClosestPointFinder,
     PointCloud,
     TriangleMesh,
     VerticalRayCaster,
@@ -161,6 +162,95 @@ def test_ply_big_endian_and_variable_lists(tmp_path):
     np.testing.assert_array_equal(m.vertices, v.astype(np.float64))
 
 
+_PLY_NUMPY = {"char": "i1", "uchar": "u1", "short": "i2", "int": "i4", "uint": "u4"}
+_PLY_NUMPY |= {"float": "f4", "double": "f8"}
+
+
+def _write_ply_by_hand(path, fmt, elements):
+    """A PLY file of ``elements``, (name, property declarations, rows), packed by the declared
+    types; a row holds its values in file order, a list as its length and then its entries."""
+    bo = ">" if fmt == "binary_big_endian" else "<"
+    head = ["ply", f"format {fmt} 1.0", "comment written by hand"]
+    body = []
+    for name, props, rows in elements:
+        head += [f"element {name} {len(rows)}", *(f"property {p}" for p in props)]
+        for row in rows:
+            if fmt == "ascii":
+                body.append((" ".join(map(str, row)) + "\n").encode())
+                continue
+            values = iter(row)
+            for p in props:
+                t = p.split()
+                if t[0] == "list":
+                    n = next(values)
+                    body.append(np.array(n, bo + _PLY_NUMPY[t[1]]).tobytes())
+                    items = [next(values) for _ in range(n)]
+                    body.append(np.array(items, bo + _PLY_NUMPY[t[2]]).tobytes())
+                else:
+                    body.append(np.array(next(values), bo + _PLY_NUMPY[t[0]]).tobytes())
+    path.write_bytes(("\n".join([*head, "end_header"]) + "\n").encode() + b"".join(body))
+
+
+_PYRAMID_V = [[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0], [1, 1, 3]]
+_PYRAMID_SIDES = [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]
+_XYZ = ["float x", "float y", "float z"]
+_RGBA = ["uchar red", "uchar green", "uchar blue", "uchar alpha"]
+
+
+def _indices(f):
+    return [len(f), *f]
+
+
+# Layouts other tools write, which a reader of the common one (a vertex element of x y z, a face
+# element of vertex_indices alone) misreads: per element, the declarations and a row builder.
+_PLY_LAYOUTS = {
+    "MeshLab colours": (
+        ([*_XYZ, *_RGBA], lambda v: [*v, 10, 20, 30, 255]),
+        (["list uchar int vertex_indices", *_RGBA], lambda f: [*_indices(f), 10, 20, 30, 255]),
+        [],
+    ),
+    "flags before the list": (
+        ([*_XYZ, "float quality"], lambda v: [*v, 0.5]),
+        (["int flags", "list uchar int vertex_indices"], lambda f: [7, *_indices(f)]),
+        [],
+    ),
+    "vertex_index": ((_XYZ, list), (["list uchar uint vertex_index"], _indices), []),
+    "an edge element": (
+        (["double x", "double y", "double z"], list),
+        (["list uchar int vertex_indices"], _indices),
+        [("edge", ["int vertex1", "int vertex2"], [[0, 1], [1, 4]])],
+    ),
+    "short and char": (
+        (["short x", "short y", "short z"], list),
+        (["list char short vertex_indices"], _indices),
+        [],
+    ),
+}
+
+
+@pytest.mark.parametrize("quad", [False, True], ids=["triangles", "a quad"])
+@pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian", "binary_big_endian"])
+@pytest.mark.parametrize("layout", list(_PLY_LAYOUTS))
+def test_ply_layouts_of_other_tools(tmp_path, layout, fmt, quad):
+    (v_props, v_row), (f_props, f_row), others = _PLY_LAYOUTS[layout]
+    # The base as a quad makes the list lengths differ, which a binary file reads row by row.
+    polygons = ([[0, 3, 2, 1]] if quad else []) + _PYRAMID_SIDES
+    elements = [
+        ("vertex", v_props, [v_row(v) for v in _PYRAMID_V]),
+        ("face", f_props, [f_row(f) for f in polygons]),
+        *others,
+    ]
+    p = tmp_path / "m.ply"
+    _write_ply_by_hand(p, fmt, elements)
+    m = read_mesh(p)
+    np.testing.assert_array_equal(m.vertices, _PYRAMID_V)
+    base = [[0, 3, 2], [0, 2, 1]] if quad else []
+    np.testing.assert_array_equal(m.faces, base + _PYRAMID_SIDES)
+    if quad:
+        assert m.is_closed() and m.volume() == pytest.approx(4.0)
+    np.testing.assert_array_equal(read_point_cloud(p).points, _PYRAMID_V)
+
+
 def test_vtk_offsets_strips_and_metadata(tmp_path):
     p = tmp_path / "s.vtk"
     p.write_text(
@@ -174,6 +264,18 @@ def test_vtk_offsets_strips_and_metadata(tmp_path):
     # A strip of 5 points gives 3 triangles, every other one re-wound to face the same way.
     assert m.n_faces == 3
     assert np.all(m.face_normals()[:, 2] * m.face_normals()[0, 2] > 0)
+
+
+def test_vtk_strip_with_a_repeated_point_gives_no_zero_area_triangle(tmp_path):
+    p = tmp_path / "r.vtk"
+    # Strips repeat a point to turn or to join: (2, 3, 3) and (3, 3, 4) below are not triangles.
+    p.write_text(
+        "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 6 double\n"
+        "0 0 0\n0 1 0\n1 0 0\n1 1 0\n2 0 0\n2 1 0\nTRIANGLE_STRIPS 1 8\n7 0 1 2 3 3 4 5\n"
+    )
+    m = read_mesh(p)
+    assert m.n_faces == 3
+    assert np.all(m.face_areas() > 0)
 
 
 def test_vtk_classic_mixed_polygons(tmp_path):
@@ -218,6 +320,34 @@ def test_malformed_files_name_the_path(tmp_path, name, content, match):
     with pytest.raises(ValueError, match=match) as e:
         read_mesh(p)
     assert name in str(e.value)
+
+
+_PLY_TRIANGLE = (
+    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+    "property uchar z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+    "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
+)
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (_PLY_TRIANGLE.replace("ply", "plx", 1), "missing 'ply' magic"),
+        (_PLY_TRIANGLE.replace("float y", "float128 y"), "header line 5"),
+        (_PLY_TRIANGLE.replace("end_header", "comment é\nend_header"), "non-ASCII"),
+        (_PLY_TRIANGLE.replace("0 1 0\n", "0 1 300\n"), "out of bounds"),
+        (_PLY_TRIANGLE.replace("1 0 0\n", "1 zero 0\n"), "row 1: property 'y'"),
+        (_PLY_TRIANGLE.replace("3 0 1 2", "2 0 1"), "fewer than 3 vertices"),
+        (_PLY_TRIANGLE.replace("vertex 3", "point 3"), "no vertex element"),
+        (_PLY_TRIANGLE.replace("float y", "float w"), "lacks property 'y'"),
+    ],
+)
+def test_ply_errors_name_the_path_and_the_problem(tmp_path, content, match):
+    p = tmp_path / "bad.ply"
+    p.write_bytes(content.encode())
+    with pytest.raises(ValueError, match=match) as e:
+        read_mesh(p)
+    assert str(e.value).startswith(f"{p}: ")
 
 
 def test_missing_file_is_a_value_error(tmp_path):
@@ -301,6 +431,21 @@ def test_closest_point_on_triangle_beats_dense_sampling():
     ds = np.linalg.norm(samples - p[:, None], axis=2).min(axis=1)
     assert np.all(d <= ds + 1e-12)
     assert np.all(ds - d < 0.1)  # and the sampling comes close to it
+
+
+def test_closest_point_finder_matches_brute_force(sphere_mesh):
+    m = sphere_mesh(1.0, n_lat=12, n_lon=24)
+    rng = np.random.default_rng(7)
+    p = rng.normal(size=(200, 3)) * rng.uniform(0.2, 3.0, size=(200, 1))
+    q, face = ClosestPointFinder(m).query(p, chunk=64)
+    t = m.triangles()
+    # Every face against every point: the finder must find the same distance.
+    pp = np.repeat(p, m.n_faces, axis=0)
+    tt = np.tile(t, (len(p), 1, 1))
+    qa, _ = closest_points_on_triangles(pp, tt[:, 0], tt[:, 1], tt[:, 2])
+    d_all = np.linalg.norm(pp - qa, axis=1).reshape(len(p), m.n_faces)
+    np.testing.assert_allclose(np.linalg.norm(p - q, axis=1), d_all.min(axis=1), atol=1e-12)
+    np.testing.assert_allclose(d_all[np.arange(len(p)), face], d_all.min(axis=1), atol=1e-12)
 
 
 # ----------------------------------------------------------------------------- real data

@@ -13,18 +13,22 @@ silicone inclusions: an ellipsoid thins to nothing at its silhouette, which palp
 cannot feel (``examples/phantoms/planar-ellipsoid.yaml`` keeps one; docs/localize.md measures
 it). Tissue 30 kPa and tumours 60 kPa, the seed paper's stated moduli; swapping in the fitted
 Ecoflex presets is one spec line (``material: ecoflex-0030-50T``). The specs are plain dicts
-(:func:`builtin_spec`) that go through the same validation as a user's file.
+(:func:`builtin_spec`) that go through the same validation as a user's file;
+:func:`rmis.plant.phantom.load_builtin` builds them.
 """
 
 from __future__ import annotations
 
 import math
-from functools import cache
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from shapely.geometry import Polygon
 
+from rmis._validate import non_negative, positive
 from rmis.geometry import TriangleMesh
+from rmis.plant.surfaces import Cylinder
 
 __all__ = [
     "builtin_spec",
@@ -32,7 +36,6 @@ __all__ = [
     "ellipse_polygon",
     "kidney_mesh",
     "list_builtin",
-    "load_builtin",
     "smooth_random_polygon",
 ]
 
@@ -57,7 +60,7 @@ def list_builtin() -> list[str]:
 def smooth_random_polygon(
     rng: np.random.Generator | int,
     area: float,
-    center=(0.0, 0.0),
+    center: Any = (0.0, 0.0),
     roughness: float = 0.12,
     harmonics: int = 4,
     n: int = 128,
@@ -70,10 +73,10 @@ def smooth_random_polygon(
     vertices.
     """
     rng = np.random.default_rng(rng)
-    if not area > 0:
-        raise ValueError(f"area: must be > 0, got {area}")
-    if roughness < 0 or roughness * sum(1.0 / k for k in range(2, harmonics + 1)) >= 1.0:
-        raise ValueError(f"roughness: {roughness} could make the radius negative")
+    area = positive(area, "area")
+    roughness = non_negative(roughness, "roughness")
+    if roughness * sum(1.0 / k for k in range(2, harmonics + 1)) >= 1.0:
+        raise ValueError(f"roughness: must keep the radius positive, got {roughness}")
     t = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
     r = np.ones(n)
     for k in range(2, harmonics + 1):
@@ -84,7 +87,7 @@ def smooth_random_polygon(
     return pts + np.asarray(center, dtype=np.float64)
 
 
-def ellipse_polygon(center, radii, angle: float = 0.0, n: int = 512) -> np.ndarray:
+def ellipse_polygon(center: Any, radii: Any, angle: float = 0.0, n: int = 512) -> np.ndarray:
     """(n, 2) counter-clockwise vertices of an ellipse with semi-axes ``radii`` (m), its first
     axis turned ``angle`` (rad) from +x; scaled so that the polygon's area is exactly pi a b."""
     a, b = (float(r) for r in radii)
@@ -97,7 +100,11 @@ def ellipse_polygon(center, radii, angle: float = 0.0, n: int = 512) -> np.ndarr
 
 
 def conformal_plate_mesh(
-    height_fn, polygon, depth: float, thickness: float, rings: int = 8
+    height_fn: Callable[[np.ndarray], np.ndarray],
+    polygon: Any,
+    depth: float,
+    thickness: float,
+    rings: int = 8,
 ) -> TriangleMesh:
     """A closed plate under a curved surface: its top follows the surface ``depth`` below it,
     its bottom ``thickness`` lower, its walls vertical along ``polygon`` (the top-view outline,
@@ -190,7 +197,7 @@ def kidney_mesh(seed: int = KIDNEY_SEED, rings: int = 72, sectors: int = 288) ->
     return TriangleMesh(verts, np.concatenate(faces))
 
 
-def builtin_spec(name: str) -> dict:
+def builtin_spec(name: str) -> dict[str, Any]:
     """The spec dict of a built-in phantom (the kidney's holds its generated mesh)."""
     if name == "planar":
         return {
@@ -210,8 +217,6 @@ def builtin_spec(name: str) -> dict:
             "sensor": dict(_SENSOR),
         }
     if name == "curved":
-        from rmis.plant.surfaces import Cylinder
-
         cylinder = Cylinder((0.05, 0.06), 0.06, "y")
         plate = conformal_plate_mesh(
             cylinder.height,
@@ -290,11 +295,3 @@ def builtin_spec(name: str) -> dict:
             "sensor": dict(_SENSOR),
         }
     raise ValueError(f"name: unknown built-in phantom {name!r} (built-ins: {list_builtin()})")
-
-
-@cache
-def load_builtin(name: str):
-    """The built-in phantom ``name``, built once per process (phantoms are immutable)."""
-    from rmis.plant.phantom import phantom_from_dict
-
-    return phantom_from_dict(builtin_spec(name))

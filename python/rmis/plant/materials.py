@@ -19,27 +19,20 @@ Laws and their ``params`` (moduli in Pa):
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from rmis._validate import choice, non_negative, number, positive
 
 LAWS = ("neo-hookean", "mooney-rivlin", "yeoh", "ogden")
 
 # Relative mismatch allowed between `youngs_modulus` and the law's own small-strain modulus: the
 # presets are rounded to a few significant digits, anything larger is a real inconsistency.
 _MODULUS_TOLERANCE = 5e-3
-
-
-def _finite(value: object, name: str) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {x}")
-    return x
 
 
 def law_small_strain_modulus(law: str, params: tuple[float, ...]) -> float:
@@ -54,17 +47,18 @@ def law_small_strain_modulus(law: str, params: tuple[float, ...]) -> float:
 
 
 def _check_params(law: str, params: tuple[float, ...], name: str) -> None:
+    """``params`` fit ``law``; errors name ``name`` (the params' own path)."""
     n = len(params)
     if law == "neo-hookean" and n not in (0, 1):
-        raise ValueError(f"{name}.params: neo-hookean takes () or (C10,), got {n} values")
+        raise ValueError(f"{name}: neo-hookean takes () or (C10,), got {n} values")
     if law == "mooney-rivlin" and n != 2:
-        raise ValueError(f"{name}.params: mooney-rivlin takes (C10, C01), got {n} values")
+        raise ValueError(f"{name}: mooney-rivlin takes (C10, C01), got {n} values")
     if law == "yeoh" and n != 3:
-        raise ValueError(f"{name}.params: yeoh takes (C10, C20, C30), got {n} values")
+        raise ValueError(f"{name}: yeoh takes (C10, C20, C30), got {n} values")
     if law == "ogden" and (n == 0 or n % 2):
-        raise ValueError(f"{name}.params: ogden takes pairs (mu_k, alpha_k), got {n} values")
+        raise ValueError(f"{name}: ogden takes pairs (mu_k, alpha_k), got {n} values")
     if law == "ogden" and any(a == 0.0 for a in params[1::2]):
-        raise ValueError(f"{name}.params: ogden exponents alpha_k must be non-zero")
+        raise ValueError(f"{name}: ogden exponents alpha_k must be non-zero")
 
 
 @dataclass(frozen=True)
@@ -82,21 +76,16 @@ class Material:
     _coeffs: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        e = _finite(self.youngs_modulus, "material.youngs_modulus")
-        if e <= 0.0:
-            raise ValueError(f"material.youngs_modulus must be positive, got {e}")
-        nu = _finite(self.poisson_ratio, "material.poisson_ratio")
+        e = positive(self.youngs_modulus, "youngs_modulus")
+        nu = number(self.poisson_ratio, "poisson_ratio")
         # nu = 0.5 would make the compressible bonded-layer factor singular; real elastomers sit
         # just below it.
         if not -1.0 < nu < 0.5:
-            raise ValueError(f"material.poisson_ratio must lie in (-1, 0.5), got {nu}")
-        mu = _finite(self.friction, "material.friction")
-        if mu < 0.0:
-            raise ValueError(f"material.friction must be >= 0, got {mu}")
-        if self.law not in LAWS:
-            raise ValueError(f"material.law: unknown law {self.law!r}, expected one of {LAWS}")
-        params = tuple(_finite(p, "material.params") for p in self.params)
-        _check_params(self.law, params, "material")
+            raise ValueError(f"poisson_ratio: must lie in (-1, 0.5), got {nu}")
+        mu = non_negative(self.friction, "friction")
+        choice(self.law, "law", LAWS)
+        params = tuple(number(p, f"params[{i}]") for i, p in enumerate(self.params))
+        _check_params(self.law, params, "params")
         object.__setattr__(self, "youngs_modulus", e)
         object.__setattr__(self, "poisson_ratio", nu)
         object.__setattr__(self, "friction", mu)
@@ -105,11 +94,11 @@ class Material:
         e_law = law_small_strain_modulus(self.law, coeffs)
         if not e_law > 0.0:
             raise ValueError(
-                f"material.params give a non-positive small-strain modulus ({e_law:.4g} Pa)"
+                f"params: must give a positive small-strain modulus, got {e_law:.4g} Pa"
             )
         if abs(e_law - e) > _MODULUS_TOLERANCE * e:
             raise ValueError(
-                f"material.youngs_modulus ({e:.6g} Pa) disagrees with the {self.law} params, "
+                f"youngs_modulus: {e:.6g} Pa disagrees with the {self.law} params, "
                 f"whose small-strain modulus is {e_law:.6g} Pa"
             )
         # Stability over the compressions a palpation probe can reach (stretch down to 0.3):
@@ -117,9 +106,7 @@ class Material:
         lam = np.linspace(0.3, 1.0, 71)[:-1]
         p = self._stress(lam, coeffs)
         if np.any(p >= 0.0) or np.any(np.diff(p) <= 0.0):
-            raise ValueError(
-                "material.params: the law is not monotone in compression down to stretch 0.3"
-            )
+            raise ValueError("params: the law is not monotone in compression down to stretch 0.3")
         object.__setattr__(self, "_coeffs", coeffs)
 
     def _stress(self, lam: np.ndarray, c: tuple[float, ...]) -> np.ndarray:
@@ -136,33 +123,31 @@ class Material:
             out += 2.0 * mu_k / a_k * (lam ** (a_k - 1.0) - lam ** (-0.5 * a_k - 1.0))
         return out
 
-    def uniaxial_nominal_stress(self, stretch: np.ndarray | float) -> np.ndarray:
+    def uniaxial_nominal_stress(self, stretch: ArrayLike) -> np.ndarray:
         """Nominal (engineering) stress (Pa) in incompressible uniaxial loading at `stretch`.
 
         Negative in compression (stretch < 1). Vectorised over `stretch`.
         """
         lam = np.asarray(stretch, dtype=np.float64)
         if not np.all(np.isfinite(lam)) or np.any(lam <= 0.0):
-            raise ValueError("stretch must be finite and positive")
+            raise ValueError("stretch: must be finite and > 0")
         return self._stress(lam, self._coeffs)
 
-    def secant_modulus(self, strain: np.ndarray | float) -> np.ndarray:
+    def secant_modulus(self, strain: ArrayLike) -> np.ndarray:
         """Compressive secant modulus |P(1 - e)| / e (Pa) at engineering strain `e` in (0, 1).
 
         Tends to `youngs_modulus` as e -> 0 (the limit is returned for e = 0).
         """
         e = np.asarray(strain, dtype=np.float64)
         if not np.all(np.isfinite(e)) or np.any(e < 0.0) or np.any(e >= 1.0):
-            raise ValueError("strain must be finite and lie in [0, 1)")
+            raise ValueError("strain: must be finite and lie in [0, 1)")
         safe = np.where(e > 1e-9, e, 1e-9)
         out = -self._stress(1.0 - safe, self._coeffs) / safe
         return np.where(e > 1e-9, out, self.youngs_modulus)
 
     def with_modulus(self, youngs_modulus: float) -> Material:
         """The same law scaled so that its small-strain modulus is `youngs_modulus`."""
-        e = _finite(youngs_modulus, "material.youngs_modulus")
-        if e <= 0.0:
-            raise ValueError(f"material.youngs_modulus must be positive, got {e}")
+        e = positive(youngs_modulus, "youngs_modulus")
         k = e / self.youngs_modulus
         if self.law == "ogden":
             params = tuple(p * k if i % 2 == 0 else p for i, p in enumerate(self.params))
@@ -198,59 +183,75 @@ PRESETS: dict[str, Material] = {
 _SPEC_KEYS = {"preset", "youngs_modulus", "poisson_ratio", "friction", "law", "params", "name"}
 
 
-def material_from_spec(d: Mapping[str, object] | str, field: str = "material") -> Material:
+def material_from_spec(d: Mapping[str, Any] | str, field: str = "material") -> Material:
     """Build a `Material` from a spec entry.
 
     Accepts a preset name (``"ecoflex-0030-50T"``), a dict of fields
     (``{"youngs_modulus": 30e3, "poisson_ratio": 0.49, "friction": 0.3}``), or a preset with
     overrides (``{"preset": "ecoflex-0030-50T", "friction": 0.2}``; overriding
-    ``youngs_modulus`` rescales the preset's law). Errors name `field`.
+    ``youngs_modulus`` rescales the preset's law). Errors name `field`. Numbers must be numbers:
+    a spec's ``"30e3"`` is a mistake to report, not a string to convert.
     """
     if isinstance(d, str):
         if d not in PRESETS:
             raise ValueError(f"{field}: unknown preset {d!r}, expected one of {sorted(PRESETS)}")
         return PRESETS[d]
     if not isinstance(d, Mapping):
-        raise ValueError(f"{field} must be a preset name or a mapping, got {type(d).__name__}")
+        raise ValueError(f"{field}: must be a preset name or a mapping, got {type(d).__name__}")
     unknown = set(d) - _SPEC_KEYS
     if unknown:
         raise ValueError(f"{field}: unknown keys {sorted(unknown)}, expected {sorted(_SPEC_KEYS)}")
-    try:
-        if "preset" in d:
-            name = d["preset"]
-            if not isinstance(name, str) or name not in PRESETS:
-                raise ValueError(
-                    f"{field}.preset: unknown preset {name!r}, expected one of {sorted(PRESETS)}"
-                )
-            if "law" in d or "params" in d:
-                raise ValueError(f"{field}: a preset fixes law and params; give one or the other")
-            m = PRESETS[name]
-            if "youngs_modulus" in d:
-                m = m.with_modulus(_finite(d["youngs_modulus"], f"{field}.youngs_modulus"))
-            over = {k: d[k] for k in ("poisson_ratio", "friction", "name") if k in d}
-            return replace(m, **over) if over else m
-        law = d.get("law", "neo-hookean")
-        if not isinstance(law, str):
-            raise ValueError(f"{field}.law must be a string, got {law!r}")
-        raw = d.get("params", ())
-        if isinstance(raw, (str, bytes)) or not hasattr(raw, "__iter__"):
-            raise ValueError(f"{field}.params must be a list of numbers, got {raw!r}")
-        params = tuple(_finite(p, f"{field}.params") for p in raw)  # type: ignore[union-attr]
+    if "preset" in d:
+        name = d["preset"]
+        if not isinstance(name, str) or name not in PRESETS:
+            raise ValueError(
+                f"{field}.preset: unknown preset {name!r}, expected one of {sorted(PRESETS)}"
+            )
+        if "law" in d or "params" in d:
+            raise ValueError(f"{field}: a preset fixes law and params; give one or the other")
+        m = PRESETS[name]
         if "youngs_modulus" in d:
-            e = _finite(d["youngs_modulus"], f"{field}.youngs_modulus")
-        elif params and law in LAWS:
-            _check_params(law, params, field)
-            e = law_small_strain_modulus(law, params)
-        else:
-            raise ValueError(f"{field}.youngs_modulus is required (or a preset, or law params)")
-        kwargs: dict[str, object] = {"youngs_modulus": e, "law": law, "params": params}
-        for k in ("poisson_ratio", "friction", "name"):
-            if k in d:
-                kwargs[k] = d[k]
-        return Material(**kwargs)  # type: ignore[arg-type]
+            e = positive(d["youngs_modulus"], f"{field}.youngs_modulus", strict=True)
+            m = _in_spec(field, lambda: m.with_modulus(e))
+        over = {k: _spec_value(d, k, field) for k in ("poisson_ratio", "friction", "name")}
+        over = {k: v for k, v in over.items() if v is not None}
+        return _in_spec(field, lambda: replace(m, **over)) if over else m
+    law = d.get("law", "neo-hookean")
+    if not isinstance(law, str):
+        raise ValueError(f"{field}.law: must be a string, got {law!r}")
+    raw = d.get("params", ())
+    if isinstance(raw, (str, bytes)) or not hasattr(raw, "__iter__"):
+        raise ValueError(f"{field}.params: must be a list of numbers, got {raw!r}")
+    params = tuple(number(p, f"{field}.params[{i}]", strict=True) for i, p in enumerate(raw))
+    if "youngs_modulus" in d:
+        e = number(d["youngs_modulus"], f"{field}.youngs_modulus", strict=True)
+    elif params and law in LAWS:
+        _check_params(law, params, f"{field}.params")
+        e = law_small_strain_modulus(law, params)
+    else:
+        raise ValueError(
+            f"{field}.youngs_modulus: required field is missing (or give a preset, or law params)"
+        )
+    kwargs: dict[str, Any] = {"youngs_modulus": e, "law": law, "params": params}
+    for k in ("poisson_ratio", "friction", "name"):
+        v = _spec_value(d, k, field)
+        if v is not None:
+            kwargs[k] = v
+    return _in_spec(field, lambda: Material(**kwargs))
+
+
+def _in_spec(field: str, build: Callable[[], Material]) -> Material:
+    """``build()``, whose errors name a `Material` argument, re-anchored on the spec ``field``."""
+    try:
+        return build()
     except ValueError as exc:
-        msg = str(exc)
-        # Material's own messages say "material.<x>"; re-anchor them on the caller's field.
-        if msg.startswith("material") and field != "material":
-            msg = field + msg[len("material") :]
-        raise ValueError(msg) from None
+        raise ValueError(f"{field}.{exc}") from None
+
+
+def _spec_value(d: Mapping[str, Any], key: str, field: str) -> Any:
+    """``d[key]`` checked as a spec file's number (``name``: as given); ``None`` when absent."""
+    if key not in d:
+        return None
+    if key == "name":
+        return d[key]
+    return number(d[key], f"{field}.{key}", strict=True)

@@ -3,8 +3,10 @@
 ``load_phantom(spec)`` takes a built-in name (``planar``, ``curved``, ``kidney``), a path to a
 ``.yaml``/``.yml``/``.json`` spec, or the spec as a dict, validates it field by field and returns
 a frozen :class:`Phantom`. Every problem raises ``ValueError`` whose message starts with the
-field's path, e.g. ``tumours[1].radius: must be > 0, got -0.002``. The spec format, its units and
-defaults are documented in ``docs/phantoms.md``; the rules that matter to code are:
+field's path, e.g. ``tumours[1].radius: must be > 0, got -0.002``; numbers must be numbers
+(``"0.004"`` and ``true`` are mistakes to report, checked by ``rmis._validate`` with
+``strict=True``). The spec format, its units and defaults are documented in ``docs/phantoms.md``;
+the rules that matter to code are:
 
 * Phantom frame: origin at the footprint's centre, z up, the surface's highest point at z = 0.
 * The tissue is a layer of uniform vertical ``thickness`` under the surface: the rigid base lies
@@ -22,22 +24,31 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import yaml
 from shapely.geometry import Polygon
 
+from rmis import _validate
+from rmis.data import ENV_VAR, shared_data_dir
 from rmis.geometry import TriangleMesh, merge_meshes, read_mesh, split_components
+from rmis.plant import builtin
 from rmis.plant.materials import Material, material_from_spec
+from rmis.plant.sensor import SensorSpec, sensor_spec_from_dict
 from rmis.plant.surfaces import Cylinder, MeshSurface, Plane, SphereCap, Surface
 from rmis.plant.tumours import Disc, Ellipsoid, ExtrudedPolygon, MeshTumour, Tumour
 
 __all__ = [
     "DEFAULT_THICKNESS",
     "Phantom",
+    "load_builtin",
     "load_phantom",
     "parse_yaml",
     "phantom_from_dict",
@@ -95,13 +106,13 @@ class Phantom:
     thickness: float
     material: Material
     tumours: tuple[Tumour, ...]
-    sensor: object  # rmis.plant.sensor.SensorSpec
+    sensor: SensorSpec
 
-    def base_height(self, xy) -> np.ndarray:
+    def base_height(self, xy: Any) -> np.ndarray:
         """z of the rigid base under each top-view point (``nan`` off the footprint)."""
         return self.surface.height(xy) - self.thickness
 
-    def modulus_at(self, points) -> np.ndarray:
+    def modulus_at(self, points: Any) -> np.ndarray:
         """Young's modulus (Pa) at points ``(N, 3)``: the tissue's, a tumour's inside it, ``nan``
         above the surface, below the base or off the footprint. Where tumours overlap the later
         one in ``tumours`` wins."""
@@ -121,7 +132,7 @@ class Phantom:
                 out[idx[inside]] = t.youngs_modulus
         return out
 
-    def tumour_index_at(self, points) -> np.ndarray:
+    def tumour_index_at(self, points: Any) -> np.ndarray:
         """Index into ``tumours`` of the tumour containing each point, ``-1`` for none."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         out = np.full(len(p), -1, dtype=np.int64)
@@ -156,44 +167,31 @@ class Phantom:
 # ============================================================================ spec reading
 
 
-class _SpecLoader:
+class _SpecLoader(yaml.SafeLoader):
     """PyYAML with YAML 1.2 floats: stock PyYAML reads ``1e-3`` and ``30.0e3`` as strings."""
 
-    _cls = None
 
-    @classmethod
-    def get(cls):
-        if cls._cls is None:
-            import yaml
-
-            class Loader(yaml.SafeLoader):
-                pass
-
-            Loader.add_implicit_resolver(
-                "tag:yaml.org,2002:float",
-                re.compile(
-                    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                    |[-+]?\.(?:inf|Inf|INF)
-                    |\.(?:nan|NaN|NAN))$""",
-                    re.X,
-                ),
-                list("-+0123456789."),
-            )
-            cls._cls = Loader
-        return cls._cls
+_SpecLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
 
 
-def parse_yaml(text: str):
+def parse_yaml(text: str) -> Any:
     """``yaml.safe_load`` with YAML 1.2 floats (``1e-3`` is a number): how rmis reads every YAML
     it is given, spec files and ``rmis … --set KEY=VALUE`` values alike."""
-    import yaml
-
-    return yaml.load(text, Loader=_SpecLoader.get())
+    return yaml.load(text, Loader=_SpecLoader)
 
 
-def read_spec(path) -> dict:
+def read_spec(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Parse a ``.yaml``/``.yml``/``.json`` spec file into a dict (no validation)."""
     p = Path(path).expanduser()
     if not p.is_file():
@@ -205,8 +203,6 @@ def read_spec(path) -> dict:
         except json.JSONDecodeError as e:
             raise ValueError(f"spec: {p}: invalid JSON ({e})") from None
     elif p.suffix.lower() in (".yaml", ".yml"):
-        import yaml
-
         try:
             d = parse_yaml(text)
         except yaml.YAMLError as e:
@@ -218,16 +214,17 @@ def read_spec(path) -> dict:
     return d
 
 
-def load_phantom(spec, base_dir=None) -> Phantom:
+def load_phantom(
+    spec: Any, base_dir: str | os.PathLike[str] | None = None, *, name: str = "spec"
+) -> Phantom:
     """A phantom from a built-in name, a spec file path, or a spec dict.
 
     A string that names a built-in (see :func:`rmis.plant.builtin.list_builtin`) and is not an
     existing file loads the built-in; any other string or path is read as a spec file.
     ``base_dir`` is where relative mesh paths of a dict spec resolve (default: the current
-    directory); a file spec always uses its own folder.
+    directory); a file spec always uses its own folder. ``name`` is the caller's argument, named
+    by the error when ``spec`` is none of these (a spec's own fields are named from its root).
     """
-    from rmis.plant import builtin
-
     if isinstance(spec, Phantom):
         return spec
     if isinstance(spec, Mapping):
@@ -235,23 +232,25 @@ def load_phantom(spec, base_dir=None) -> Phantom:
     if isinstance(spec, (str, Path)):
         s = str(spec)
         if isinstance(spec, str) and s in builtin.list_builtin() and not Path(s).is_file():
-            return builtin.load_builtin(s)
+            return load_builtin(s)
         p = Path(s).expanduser()
         if not p.is_file():
             raise ValueError(
-                f"spec: {s!r} is neither a spec file nor a built-in phantom "
+                f"{name}: {s!r} is neither a spec file nor a built-in phantom "
                 f"(built-ins: {', '.join(builtin.list_builtin())})"
             )
         d = read_spec(p)
         d.setdefault("name", p.stem)
         return phantom_from_dict(d, base_dir=p.resolve().parent)
-    raise ValueError(f"spec: expected a built-in name, a path or a dict, got {type(spec).__name__}")
+    raise ValueError(
+        f"{name}: expected a built-in name, a path or a dict, got {type(spec).__name__}"
+    )
 
 
 # ============================================================================ field helpers
 
 
-def _keys(d, allowed: set[str], path: str) -> None:
+def _keys(d: Any, allowed: set[str], path: str) -> None:
     if not isinstance(d, Mapping):
         raise ValueError(f"{path}: expected a mapping, got {type(d).__name__}")
     unknown = sorted(set(d) - allowed)
@@ -261,51 +260,13 @@ def _keys(d, allowed: set[str], path: str) -> None:
         )
 
 
-def _req(d, key: str, path: str):
+def _req(d: Mapping[str, Any], key: str, path: str) -> Any:
     if key not in d:
         raise ValueError(f"{path}.{key}: required field is missing")
     return d[key]
 
 
-def _num(v, path: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{path}: must be a number, got {v!r}")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ValueError(f"{path}: must be finite, got {v!r}")
-    return x
-
-
-def _pos(v, path: str) -> float:
-    x = _num(v, path)
-    if x <= 0:
-        raise ValueError(f"{path}: must be > 0, got {v!r}")
-    return x
-
-
-def _nonneg(v, path: str) -> float:
-    x = _num(v, path)
-    if x < 0:
-        raise ValueError(f"{path}: must be >= 0, got {v!r}")
-    return x
-
-
-def _vec(v, n: int, path: str, positive: bool = False) -> tuple[float, ...]:
-    if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != n:
-        raise ValueError(f"{path}: expected a list of {n} numbers, got {v!r}")
-    f = _pos if positive else _num
-    return tuple(f(x, f"{path}[{i}]") for i, x in enumerate(v))
-
-
-def _int(v, path: str, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise ValueError(f"{path}: must be an integer, got {v!r}")
-    if v < lo:
-        raise ValueError(f"{path}: must be >= {lo}, got {v!r}")
-    return int(v)
-
-
-def _matrix(v, path: str) -> np.ndarray:
+def _matrix(v: Any, path: str) -> np.ndarray:
     try:
         m = np.asarray(v, dtype=np.float64)
     except (TypeError, ValueError):
@@ -321,9 +282,7 @@ def _matrix(v, path: str) -> np.ndarray:
     return m
 
 
-def _resolve_path(v, path: str, base_dir: Path) -> Path:
-    from rmis.data import ENV_VAR, shared_data_dir
-
+def _resolve_path(v: Any, path: str, base_dir: Path) -> Path:
     if not isinstance(v, (str, Path)) or not str(v):
         raise ValueError(f"{path}: expected a file path, got {v!r}")
     s = str(v)
@@ -343,7 +302,7 @@ def _resolve_path(v, path: str, base_dir: Path) -> Path:
     return p
 
 
-def _load_mesh(d, path: str, base_dir: Path) -> TriangleMesh:
+def _load_mesh(d: Mapping[str, Any], path: str, base_dir: Path) -> TriangleMesh:
     """The mesh of a ``path``/``mesh`` entry, with the component selection applied."""
     if ("path" in d) == ("mesh" in d):
         raise ValueError(f"{path}.path: give exactly one of 'path' or 'mesh'")
@@ -357,7 +316,9 @@ def _load_mesh(d, path: str, base_dir: Path) -> TriangleMesh:
             mesh = read_mesh(p)
         except ValueError as e:
             raise ValueError(f"{path}.path: {e}") from None
-    min_v = _int(d.get("min_component_vertices", 1), f"{path}.min_component_vertices", 1)
+    min_v = _validate.integer(
+        d.get("min_component_vertices", 1), f"{path}.min_component_vertices", 1
+    )
     if "component" in d or min_v > 1:
         parts = split_components(mesh, min_vertices=min_v)
         if not parts:
@@ -365,7 +326,7 @@ def _load_mesh(d, path: str, base_dir: Path) -> TriangleMesh:
                 f"{path}.min_component_vertices: no component has {min_v} or more vertices"
             )
         if "component" in d:
-            k = _int(d["component"], f"{path}.component", 0)
+            k = _validate.integer(d["component"], f"{path}.component", 0)
             if k >= len(parts):
                 raise ValueError(
                     f"{path}.component: {k} is out of range, the mesh has {len(parts)} "
@@ -380,19 +341,21 @@ def _load_mesh(d, path: str, base_dir: Path) -> TriangleMesh:
 # ============================================================================ building
 
 
-def _surface(d, base_dir: Path) -> tuple[Surface, float, dict]:
+def _surface(d: Any, base_dir: Path) -> tuple[Surface, float, dict[str, Any]]:
     if not isinstance(d, Mapping):
         raise ValueError(f"surface: expected a mapping, got {type(d).__name__}")
     kind = _req(d, "kind", "surface")
     if kind not in SURFACE_KINDS:
         raise ValueError(f"surface.kind: unknown kind {kind!r} (expected one of {SURFACE_KINDS})")
     _keys(d, _SURFACE_KEYS[kind], "surface")
-    thickness = _pos(d.get("thickness", DEFAULT_THICKNESS), "surface.thickness")
+    thickness = _validate.positive(
+        d.get("thickness", DEFAULT_THICKNESS), "surface.thickness", strict=True
+    )
     frame = {"scale": 1.0, "transform": None, "offset": np.zeros(3), "mesh": False}
     if kind == "mesh":
-        scale = _pos(d.get("scale", 1.0), "surface.scale")
+        scale = _validate.positive(d.get("scale", 1.0), "surface.scale", strict=True)
         transform = _matrix(d["transform"], "surface.transform") if "transform" in d else None
-        res = _pos(d.get("resolution", 0.25e-3), "surface.resolution")
+        res = _validate.positive(d.get("resolution", 0.25e-3), "surface.resolution", strict=True)
         mesh = _load_mesh(d, "surface", base_dir)
         try:
             surf, offset = MeshSurface.from_mesh(mesh, scale, transform, res)
@@ -400,34 +363,34 @@ def _surface(d, base_dir: Path) -> tuple[Surface, float, dict]:
             raise ValueError(f"surface.path: {e}") from None
         frame = {"scale": scale, "transform": transform, "offset": offset, "mesh": True}
         return surf, thickness, frame
-    size = _vec(_req(d, "size", "surface"), 2, "surface.size", positive=True)
+    sx, sy = _validate.vector(
+        _req(d, "size", "surface"), "surface.size", 2, strict=True, positive=True
+    )
+    size = (sx, sy)
     if kind == "plane":
         return Plane(size), thickness, frame
-    radius = _pos(_req(d, "radius", "surface"), "surface.radius")
+    radius = _validate.positive(_req(d, "radius", "surface"), "surface.radius", strict=True)
     try:
         if kind == "cylinder":
-            axis = d.get("axis", "y")
-            if axis not in ("x", "y"):
-                raise ValueError(f"axis: must be 'x' or 'y', got {axis!r}")
-            return Cylinder(size, radius, axis), thickness, frame
+            return Cylinder(size, radius, d.get("axis", "y")), thickness, frame
         return SphereCap(size, radius), thickness, frame
     except ValueError as e:
         raise ValueError(f"surface.{e}") from None
 
 
-def _tumour_material(d, path: str, tissue: Material) -> tuple[float, Material | None]:
+def _tumour_material(d: Mapping[str, Any], path: str) -> tuple[float, Material | None]:
     has_e, has_m = "youngs_modulus" in d, "material" in d
     if has_e == has_m:
         raise ValueError(
             f"{path}.youngs_modulus: give exactly one of 'youngs_modulus' or 'material'"
         )
     if has_e:
-        return _pos(d["youngs_modulus"], f"{path}.youngs_modulus"), None
+        return _validate.positive(d["youngs_modulus"], f"{path}.youngs_modulus", strict=True), None
     m = material_from_spec(d["material"], f"{path}.material")
     return m.youngs_modulus, m
 
 
-def _tumour(d, i: int, surface: Surface, tissue: Material, frame: dict, base_dir: Path) -> Tumour:
+def _tumour(d: Any, i: int, surface: Surface, frame: dict[str, Any], base_dir: Path) -> Tumour:
     path = f"tumours[{i}]"
     if not isinstance(d, Mapping):
         raise ValueError(f"{path}: expected a mapping, got {type(d).__name__}")
@@ -435,9 +398,9 @@ def _tumour(d, i: int, surface: Surface, tissue: Material, frame: dict, base_dir
     if shape not in TUMOUR_SHAPES:
         raise ValueError(f"{path}.shape: unknown shape {shape!r} (expected one of {TUMOUR_SHAPES})")
     _keys(d, _TUMOUR_KEYS[shape], path)
-    e, mat = _tumour_material(d, path, tissue)
+    e, mat = _tumour_material(d, path)
 
-    def surface_at(xy, field: str) -> float:
+    def surface_at(xy: tuple[float, ...], field: str) -> float:
         h = float(surface.height(np.asarray([xy]))[0])
         if not math.isfinite(h):
             raise ValueError(
@@ -446,25 +409,29 @@ def _tumour(d, i: int, surface: Surface, tissue: Material, frame: dict, base_dir
         return h
 
     if shape == "ellipsoid":
-        c = _vec(_req(d, "center", path), 2, f"{path}.center")
-        r = _vec(_req(d, "radii", path), 3, f"{path}.radii", positive=True)
-        depth = _nonneg(_req(d, "depth", path), f"{path}.depth")
-        angle = _num(d.get("angle", 0.0), f"{path}.angle")
-        z = surface_at(c, "center") - depth - r[2]
-        return Ellipsoid((c[0], c[1], z), r, e, angle, mat)
+        c = _validate.vector(_req(d, "center", path), f"{path}.center", 2, strict=True)
+        rx, ry, rz = _validate.vector(
+            _req(d, "radii", path), f"{path}.radii", 3, strict=True, positive=True
+        )
+        depth = _validate.non_negative(_req(d, "depth", path), f"{path}.depth", strict=True)
+        angle = _validate.number(d.get("angle", 0.0), f"{path}.angle", strict=True)
+        z = surface_at(c, "center") - depth - rz
+        return Ellipsoid((c[0], c[1], z), (rx, ry, rz), e, angle, mat)
     if shape == "disc":
-        c = _vec(_req(d, "center", path), 2, f"{path}.center")
-        radius = _pos(_req(d, "radius", path), f"{path}.radius")
-        depth = _nonneg(_req(d, "depth", path), f"{path}.depth")
-        height = _pos(_req(d, "height", path), f"{path}.height")
-        return Disc(c, radius, surface_at(c, "center") - depth, height, e, mat)
+        c = _validate.vector(_req(d, "center", path), f"{path}.center", 2, strict=True)
+        radius = _validate.positive(_req(d, "radius", path), f"{path}.radius", strict=True)
+        depth = _validate.non_negative(_req(d, "depth", path), f"{path}.depth", strict=True)
+        height = _validate.positive(_req(d, "height", path), f"{path}.height", strict=True)
+        return Disc((c[0], c[1]), radius, surface_at(c, "center") - depth, height, e, mat)
     if shape == "extruded_polygon":
         raw = _req(d, "polygon", path)
         if isinstance(raw, (str, bytes)) or not hasattr(raw, "__len__") or len(raw) < 3:
             raise ValueError(f"{path}.polygon: expected at least 3 [x, y] vertices")
-        verts = [_vec(v, 2, f"{path}.polygon[{k}]") for k, v in enumerate(raw)]
-        depth = _nonneg(_req(d, "depth", path), f"{path}.depth")
-        height = _pos(_req(d, "height", path), f"{path}.height")
+        verts = [
+            _validate.vector(v, f"{path}.polygon[{k}]", 2, strict=True) for k, v in enumerate(raw)
+        ]
+        depth = _validate.non_negative(_req(d, "depth", path), f"{path}.depth", strict=True)
+        height = _validate.positive(_req(d, "height", path), f"{path}.height", strict=True)
         try:
             t = ExtrudedPolygon(np.asarray(verts), 0.0, height, e, mat)
         except ValueError as err:
@@ -473,7 +440,7 @@ def _tumour(d, i: int, surface: Surface, tissue: Material, frame: dict, base_dir
         z_top = surface_at((cen.x, cen.y), "polygon") - depth
         return ExtrudedPolygon(t.polygon, z_top, height, e, mat)
     # mesh: same file coordinates as a mesh surface, hence the same scale/transform/recentring.
-    scale = _pos(d.get("scale", frame["scale"]), f"{path}.scale")
+    scale = _validate.positive(d.get("scale", frame["scale"]), f"{path}.scale", strict=True)
     transform = (
         _matrix(d["transform"], f"{path}.transform") if "transform" in d else frame["transform"]
     )
@@ -536,10 +503,10 @@ def _check_inside(t: Tumour, i: int, surface: Surface, thickness: float) -> None
         )
 
 
-def phantom_from_dict(d: Mapping, base_dir=None) -> Phantom:
+def phantom_from_dict(
+    d: Mapping[str, Any], base_dir: str | os.PathLike[str] | None = None
+) -> Phantom:
     """Validate a spec dict and build the phantom (see the module docstring for the rules)."""
-    from rmis.plant.sensor import sensor_spec_from_dict
-
     if not isinstance(d, Mapping):
         raise ValueError(f"spec: expected a mapping, got {type(d).__name__}")
     _keys(d, _TOP_KEYS, "spec")
@@ -556,7 +523,7 @@ def phantom_from_dict(d: Mapping, base_dir=None) -> Phantom:
         raise ValueError(f"tumours: expected a list, got {type(raw).__name__}")
     tumours = []
     for i, td in enumerate(raw):
-        t = _tumour(td, i, surface, material, frame, base)
+        t = _tumour(td, i, surface, frame, base)
         _check_inside(t, i, surface, thickness)
         tumours.append(t)
     sensor_raw = d.get("sensor")
@@ -565,3 +532,9 @@ def phantom_from_dict(d: Mapping, base_dir=None) -> Phantom:
         sensor_raw = dict(sensor_raw)
     sensor = sensor_spec_from_dict(sensor_raw, "sensor")
     return Phantom(name, surface, thickness, material, tuple(tumours), sensor)
+
+
+@cache
+def load_builtin(name: str) -> Phantom:
+    """The built-in phantom ``name``, built once per process (phantoms are immutable)."""
+    return phantom_from_dict(builtin.builtin_spec(name))

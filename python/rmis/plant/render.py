@@ -9,12 +9,22 @@ ground-truth tumour outlines). TinyRenderer is PyBullet's CPU rasteriser, so thi
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
+from typing import Any
 
+import matplotlib.image
 import numpy as np
 import shapely
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
+from matplotlib.figure import Figure
+from mpl_toolkits.axes_grid1 import make_axes_locatable
 
+from rmis._validate import integer
 from rmis.plant._bullet import pybullet
+from rmis.plant.phantom import Phantom, load_phantom
+from rmis.plant.plant import Plant, PlantConfig
 
 __all__ = ["save_scene_png", "save_top_view_png", "show"]
 
@@ -25,20 +35,19 @@ _BASE_RGBA = [0.45, 0.45, 0.48, 1.0]
 _MAX_VISUAL_VERTICES = 20000  # one visual mesh per createVisualShape stays well inside PyBullet's
 
 
-def _check_size(width, height) -> tuple[int, int]:
+def _check_size(width: Any, height: Any) -> tuple[int, int]:
+    out = []
     for name, v in (("width", width), ("height", height)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 16 <= v <= 8192:
-            raise ValueError(f"{name} must be an integer in [16, 8192], got {v!r}")
-    return int(width), int(height)
+        n = integer(v, name, 16)
+        if n > 8192:
+            raise ValueError(f"{name}: must be <= 8192, got {n}")
+        out.append(n)
+    return out[0], out[1]
 
 
-def _load(phantom):
-    from rmis.plant.phantom import Phantom, load_phantom
-
-    return phantom if isinstance(phantom, Phantom) else load_phantom(phantom)
-
-
-def _visual_mesh(client, vertices: np.ndarray, faces: np.ndarray, rgba) -> int | None:
+def _visual_mesh(
+    client: Any, vertices: np.ndarray, faces: np.ndarray, rgba: list[float]
+) -> int | None:
     """A static visual-only body from a triangle soup (world frame); None when empty."""
     if len(faces) == 0:
         return None
@@ -57,7 +66,7 @@ def _visual_mesh(client, vertices: np.ndarray, faces: np.ndarray, rgba) -> int |
     return client.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape)
 
 
-def _skirt(phantom, bottom: float, n: int = 240) -> tuple[np.ndarray, np.ndarray]:
+def _skirt(phantom: Phantom, bottom: float, n: int = 240) -> tuple[np.ndarray, np.ndarray]:
     """Side walls from the surface's rim down to ``bottom`` (phantom frame)."""
     ring = phantom.surface.footprint.exterior
     pts = np.array([ring.interpolate(s, normalized=True).coords[0] for s in np.linspace(0, 1, n)])
@@ -78,7 +87,7 @@ def _skirt(phantom, bottom: float, n: int = 240) -> tuple[np.ndarray, np.ndarray
     return verts, faces
 
 
-def _add_phantom(plant) -> None:
+def _add_phantom(plant: Plant) -> None:
     """The phantom as visual meshes: tissue, tinted patches over tumours, walls, base plate."""
     phantom = plant.phantom
     client = plant.client
@@ -116,7 +125,16 @@ def _add_phantom(plant) -> None:
     )
 
 
-def _camera(client, target, distance, yaw, pitch, width, height, fov=40.0) -> np.ndarray:
+def _camera(
+    client: Any,
+    target: Any,
+    distance: float,
+    yaw: float,
+    pitch: float,
+    width: int,
+    height: int,
+    fov: float = 40.0,
+) -> np.ndarray:
     view = client.computeViewMatrixFromYawPitchRoll(
         cameraTargetPosition=list(map(float, target)),
         distance=distance,
@@ -139,19 +157,21 @@ def _camera(client, target, distance, yaw, pitch, width, height, fov=40.0) -> np
     return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
 
 
-def save_scene_png(phantom, path, config=None, width: int = 800, height: int = 600) -> Path:
+def save_scene_png(
+    phantom: Any,
+    path: str | os.PathLike[str],
+    config: PlantConfig | None = None,
+    width: int = 800,
+    height: int = 600,
+) -> Path:
     """Render robot, tool, trocar and phantom (home pose) to a ``width`` x ``height`` PNG.
 
     The main view shows the whole set-up; an inset in the lower right zooms on the probe and the
     tissue. ``config`` is a :class:`~rmis.plant.plant.PlantConfig` (default placement if None).
     """
-    import matplotlib.image
-
-    from rmis.plant.plant import Plant
-
     width, height = _check_size(width, height)
     path = Path(path)
-    plant = Plant(_load(phantom), config)
+    plant = Plant(load_phantom(phantom, name="phantom"), config)
     try:
         _add_phantom(plant)
         # The main view frames the base, the arm and the phantom from the front left; the inset
@@ -175,13 +195,12 @@ def save_scene_png(phantom, path, config=None, width: int = 800, height: int = 6
     return path
 
 
-def save_top_view_png(phantom, path, width: int = 800, height: int = 600) -> Path:
+def save_top_view_png(
+    phantom: Any, path: str | os.PathLike[str], width: int = 800, height: int = 600
+) -> Path:
     """Top view: surface height (mm, colour map and contours) and the tumour outlines."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     width, height = _check_size(width, height)
-    phantom = _load(phantom)
+    phantom = load_phantom(phantom, name="phantom")
     path = Path(path)
     xmin, xmax, ymin, ymax = phantom.surface.bounds
     n = 300
@@ -195,14 +214,13 @@ def save_top_view_png(phantom, path, width: int = 800, height: int = 600) -> Pat
     ax = fig.add_subplot(1, 1, 1)
     x_mm, y_mm = gx * 1e3, gy * 1e3
     levels = 24
+    filled: ScalarMappable
     if np.ma.count(h_mm) and float(h_mm.max() - h_mm.min()) > 1e-6:
         filled = ax.contourf(x_mm, y_mm, h_mm, levels=levels, cmap="viridis")
         ax.contour(x_mm, y_mm, h_mm, levels=8, colors="k", linewidths=0.4, alpha=0.5)
     else:
         # A flat patch: contourf needs a range, pcolormesh shows the constant height.
         filled = ax.pcolormesh(x_mm, y_mm, h_mm, cmap="viridis", shading="auto")
-    from mpl_toolkits.axes_grid1 import make_axes_locatable
-
     cax = make_axes_locatable(ax).append_axes("right", size="4%", pad=0.12)
     fig.colorbar(filled, cax=cax, label="surface height (mm)")
     tissue_e = float(phantom.material.youngs_modulus)
@@ -244,11 +262,15 @@ def save_top_view_png(phantom, path, width: int = 800, height: int = 600) -> Pat
     return path
 
 
-def show(phantom_name_or_spec, out_path, config=None) -> list[Path]:
+def show(
+    phantom_name_or_spec: Any,
+    out_path: str | os.PathLike[str],
+    config: PlantConfig | None = None,
+) -> list[Path]:
     """Write the scene to ``out_path`` and the top view beside it (``<stem>_top<suffix>``)."""
     out = Path(out_path)
     if out.suffix.lower() != ".png":
-        raise ValueError(f"out_path must end in .png, got {str(out_path)!r}")
-    phantom = _load(phantom_name_or_spec)
+        raise ValueError(f"out_path: must end in .png, got {str(out_path)!r}")
+    phantom = load_phantom(phantom_name_or_spec, name="phantom_name_or_spec")
     top = out.with_name(out.stem + "_top" + out.suffix)
     return [save_scene_png(phantom, out, config), save_top_view_png(phantom, top)]

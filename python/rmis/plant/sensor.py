@@ -15,9 +15,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.signal import lfilter
+
+from rmis._validate import integer, non_negative, number, positive
 
 __all__ = ["ForceSensor", "SensorSpec", "sensor_spec_from_dict"]
 
@@ -39,8 +43,9 @@ class SensorSpec:
     dropout_rate: float = 0.0  # dropouts (NaN samples) starting per second
     dropout_length: int = 1  # samples per dropout
 
-    def __post_init__(self):
-        _validate(asdict(self), "sensor")
+    def __post_init__(self) -> None:
+        for name, value in _checked(asdict(self), "").items():
+            object.__setattr__(self, name, value)
 
     @property
     def bias_stationary_std(self) -> float:
@@ -59,40 +64,49 @@ _NON_NEGATIVE = (
 )
 
 
-def _validate(values: dict, field: str) -> None:
-    for name in (f.name for f in fields(SensorSpec)):
-        v = values[name]
-        where = f"{field}.{name}"
+def _checked(values: dict[str, Any], prefix: str, *, strict: bool = False) -> dict[str, Any]:
+    """The fields of a :class:`SensorSpec` as floats (``dropout_length`` an int), checked.
+
+    Errors name ``prefix + field`` (``""`` for a direct call, ``"sensor."`` for a spec);
+    ``strict``: a spec's ``"5e-4"`` is a mistake to report, as everywhere else in a spec.
+    """
+    out: dict[str, Any] = {}
+    for name, v in values.items():
+        where = f"{prefix}{name}"
         if name == "dropout_length":
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{where} must be an integer >= 1, got {v!r}")
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise ValueError(f"{where} must be a number, got {v!r}")
-        if math.isnan(v):
-            raise ValueError(f"{where} must not be NaN")
-        if name in _NON_NEGATIVE and not (0.0 <= v < math.inf):
-            raise ValueError(f"{where} must be finite and >= 0, got {v!r}")
-    rate = values["rate_hz"]
-    if not (0.0 < rate < math.inf):
-        raise ValueError(f"{field}.rate_hz must be finite and > 0, got {rate!r}")
-    if not values["bias_drift_tau"] > 0.0:
-        raise ValueError(f"{field}.bias_drift_tau must be > 0 (inf for a random walk)")
+            out[name] = integer(v, where, 1)
+        elif name in _NON_NEGATIVE:
+            out[name] = non_negative(v, where, strict=strict)
+        elif name == "bias_drift_tau" and _is_inf(v):
+            out[name] = math.inf  # a pure random walk
+        else:
+            out[name] = positive(v, where, strict=strict)
+    rate = out["rate_hz"]
     for name in ("spike_rate", "dropout_rate"):
-        if values[name] > rate:
+        if out[name] > rate:
             raise ValueError(
-                f"{field}.{name} ({values[name]}/s) cannot exceed the sample rate ({rate} Hz)"
+                f"{prefix}{name}: must not exceed the sample rate ({rate} Hz), got {out[name]}/s"
             )
+    return out
 
 
-def sensor_spec_from_dict(d, field: str = "sensor") -> SensorSpec:
-    """Parse a phantom spec's ``sensor:`` mapping (``None`` gives the defaults)."""
+def _is_inf(v: Any) -> bool:
+    """``v`` is +inf (a float: ``.inf`` in YAML, not the string ``"inf"``)."""
+    return isinstance(v, (float, np.floating)) and v == math.inf
+
+
+def sensor_spec_from_dict(d: Any, field: str = "sensor") -> SensorSpec:
+    """Parse a phantom spec's ``sensor:`` mapping (``None`` gives the defaults).
+
+    Errors name ``field.<key>``. Numbers must be numbers: rmis reads YAML 1.2 floats
+    (:func:`rmis.plant.phantom.parse_yaml`), so a string ``"5e-3"`` is a mistake to report.
+    """
     if d is None:
         return SensorSpec()
     if isinstance(d, SensorSpec):
         return d
     if not isinstance(d, dict):
-        raise ValueError(f"{field} must be a mapping, got {type(d).__name__}")
+        raise ValueError(f"{field}: must be a mapping, got {type(d).__name__}")
     known = {f.name for f in fields(SensorSpec)}
     unknown = sorted(set(d) - known)
     if unknown:
@@ -100,19 +114,7 @@ def sensor_spec_from_dict(d, field: str = "sensor") -> SensorSpec:
             f"{field}: unknown field(s) {', '.join(map(str, unknown))}; "
             f"known: {', '.join(sorted(known))}"
         )
-    values = asdict(SensorSpec())
-    for key, v in d.items():
-        # YAML reads 5e-4 without a dot as a string; accept numeric strings for floats.
-        if isinstance(v, str) and key != "dropout_length":
-            try:
-                v = float(v)
-            except ValueError:
-                raise ValueError(f"{field}.{key} must be a number, got {v!r}") from None
-        values[key] = v
-    _validate(values, field)
-    kw = {k: (v if k == "dropout_length" else float(v)) for k, v in values.items()}
-    kw["dropout_length"] = int(kw["dropout_length"])
-    return SensorSpec(**kw)
+    return SensorSpec(**_checked({**asdict(SensorSpec()), **d}, f"{field}.", strict=True))
 
 
 class ForceSensor:
@@ -123,14 +125,16 @@ class ForceSensor:
     samples advance the drift through them, so the output depends on time, not on the call rate.
     """
 
-    def __init__(self, spec: SensorSpec | None = None, rng: np.random.Generator | int = 0):
+    def __init__(
+        self, spec: SensorSpec | dict[str, Any] | None = None, rng: np.random.Generator | int = 0
+    ) -> None:
         self.spec = SensorSpec() if spec is None else sensor_spec_from_dict(spec)
         if isinstance(rng, np.random.Generator):
             self._rng = rng
         elif isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
             self._rng = np.random.default_rng(int(rng))
         else:
-            raise ValueError(f"rng must be a numpy Generator or an int seed, got {rng!r}")
+            raise ValueError(f"rng: must be a numpy Generator or an int seed, got {rng!r}")
         s = self.spec
         dt = 1.0 / s.rate_hz
         self._dt = dt
@@ -212,17 +216,14 @@ class ForceSensor:
             self._pos = len(self._block)
             self._refill()
 
-    def measure(self, true_wrench, t: float) -> np.ndarray:
+    def measure(self, true_wrench: ArrayLike, t: float) -> np.ndarray:
         """The measured wrench (6,) at time ``t`` (s); NaN in every component during a dropout."""
         w = np.asarray(true_wrench, dtype=np.float64)
         if w.shape != (6,):
-            raise ValueError(f"true_wrench must have shape (6,), got {w.shape}")
+            raise ValueError(f"true_wrench: must have shape (6,), got {w.shape}")
         if not np.isfinite(w).all():
-            raise ValueError("true_wrench must be finite")
-        t = float(t)
-        if not math.isfinite(t):
-            raise ValueError(f"t must be finite, got {t}")
-        return self.sample(w, t)
+            raise ValueError("true_wrench: must be finite")
+        return self.sample(w, number(t, "t"))
 
     def sample(self, w: np.ndarray, t: float) -> np.ndarray:
         """:meth:`measure` without the argument checks, for callers whose ``w`` is a finite
@@ -232,7 +233,7 @@ class ForceSensor:
         if self._last_n is None:
             count = 1
         elif n < self._last_n:
-            raise ValueError(f"t went backwards: sample {n} after sample {self._last_n}")
+            raise ValueError(f"t: must not go backwards, got sample {n} after {self._last_n}")
         else:
             count = n - self._last_n
         if count:

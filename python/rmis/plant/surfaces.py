@@ -25,20 +25,24 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
-import shapely
-import shapely.errors
+from numpy.typing import ArrayLike
 from shapely.geometry import Polygon, box
 from shapely.geometry.polygon import orient
 
-from rmis.geometry import TriangleMesh, VerticalRayCaster, closest_points_on_triangles
-from rmis.plant._fields import points3, positive
+from rmis._validate import as_array, choice, positive, vector
+from rmis.geometry import ClosestPointFinder, TriangleMesh, VerticalRayCaster, top_view_outline
 
 __all__ = ["Cylinder", "MeshSurface", "Plane", "SphereCap", "Surface"]
 
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
 
 
-def _xy(xy) -> np.ndarray:
+def _points(points: ArrayLike) -> np.ndarray:
+    """``points`` as a float array ``(N, 3)``; a single point becomes ``(1, 3)``."""
+    return as_array(np.atleast_2d(points), "points", 2, 3)
+
+
+def _xy(xy: ArrayLike) -> np.ndarray:
     a = np.asarray(xy, dtype=np.float64)
     if a.ndim == 1 and a.shape[0] == 2:
         a = a[None, :]
@@ -64,7 +68,7 @@ class Surface(ABC):
         """``(xmin, xmax, ymin, ymax)`` of the footprint."""
 
     @abstractmethod
-    def height_normal(self, xy) -> tuple[np.ndarray, np.ndarray]:
+    def height_normal(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Heights ``(N,)`` and unit normals ``(N, 3)``; ``nan`` outside the footprint."""
 
     @abstractmethod
@@ -72,11 +76,11 @@ class Surface(ABC):
         """Scalar fast path: ``(h, nx, ny, nz)`` as floats, all ``nan`` outside the footprint."""
 
     @abstractmethod
-    def closest_point(self, points) -> tuple[np.ndarray, np.ndarray]:
+    def closest_point(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Closest surface points ``(N, 3)`` and the surface's unit normals there ``(N, 3)``."""
 
     @abstractmethod
-    def contains_xy(self, xy) -> np.ndarray:
+    def contains_xy(self, xy: ArrayLike) -> np.ndarray:
         """Whether each top-view point lies over the footprint (where ``height`` is defined)."""
 
     @abstractmethod
@@ -84,15 +88,15 @@ class Surface(ABC):
         """The surface as triangles (ground truth for reconstruction error)."""
 
     # ----------------------------------------------------------------- derived
-    def height(self, xy) -> np.ndarray:
+    def height(self, xy: ArrayLike) -> np.ndarray:
         return self.height_normal(xy)[0]
 
-    def normal(self, xy) -> np.ndarray:
+    def normal(self, xy: ArrayLike) -> np.ndarray:
         return self.height_normal(xy)[1]
 
-    def signed_distance(self, points) -> np.ndarray:
+    def signed_distance(self, points: ArrayLike) -> np.ndarray:
         """Distance to the surface, negative for points under it (inside the tissue's top)."""
-        p = points3(points)
+        p = _points(points)
         q, _ = self.closest_point(p)
         d = np.linalg.norm(p - q, axis=1)
         h = self.height(p[:, :2])
@@ -107,20 +111,8 @@ class Surface(ABC):
 # ============================================================================ analytic patches
 
 
-def _check_size(size) -> tuple[float, float]:
-    try:
-        sx, sy = (float(s) for s in size)
-    except (TypeError, ValueError):
-        raise ValueError(f"size: expected two numbers (x, y), got {size!r}") from None
-    for name, s in (("size[0]", sx), ("size[1]", sy)):
-        if not (math.isfinite(s) and s > 0):
-            raise ValueError(f"{name}: must be > 0, got {s}")
-    return sx, sy
-
-
 def _grid_mesh(surface: Surface, resolution: float) -> TriangleMesh:
-    if not (resolution > 0 and math.isfinite(resolution)):
-        raise ValueError(f"resolution: must be > 0, got {resolution}")
+    resolution = positive(resolution, "resolution")
     xmin, xmax, ymin, ymax = surface.bounds
     nx = max(math.ceil((xmax - xmin) / resolution), 1) + 1
     ny = max(math.ceil((ymax - ymin) / resolution), 1) + 1
@@ -139,6 +131,7 @@ class _Rect(Surface):
     """Shared by the analytic patches: rectangular footprint centred on the origin."""
 
     size: tuple[float, float]
+    radius: float  # the curved patches only
 
     @property
     def footprint(self) -> Polygon:
@@ -150,7 +143,7 @@ class _Rect(Surface):
         hx, hy = self.size[0] / 2, self.size[1] / 2
         return (-hx, hx, -hy, hy)
 
-    def contains_xy(self, xy) -> np.ndarray:
+    def contains_xy(self, xy: ArrayLike) -> np.ndarray:
         a = _xy(xy)
         hx, hy = self.size[0] / 2, self.size[1] / 2
         return (np.abs(a[:, 0]) <= hx) & (np.abs(a[:, 1]) <= hy)
@@ -164,7 +157,7 @@ class _Rect(Surface):
     # The dataclasses are frozen: their __post_init__ normalise fields through object.__setattr__.
     def _init_size(self) -> tuple[float, float]:
         """Check ``size`` and store it as two floats."""
-        sx, sy = _check_size(self.size)
+        sx, sy = vector(self.size, "size", 2, positive=True)
         object.__setattr__(self, "size", (sx, sy))
         return sx, sy
 
@@ -192,7 +185,7 @@ class Plane(_Rect):
     def __post_init__(self) -> None:
         self._init_size()
 
-    def height_normal(self, xy):
+    def height_normal(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         a = _xy(xy)
         ok = self.contains_xy(a)
         h = np.where(ok, 0.0, np.nan)
@@ -201,13 +194,13 @@ class Plane(_Rect):
         n[~ok] = np.nan
         return h, n
 
-    def height_normal_at(self, x, y):
+    def height_normal_at(self, x: float, y: float) -> tuple[float, float, float, float]:
         if self._inside(x, y):
             return (0.0, 0.0, 0.0, 1.0)
         return _NAN4
 
-    def closest_point(self, points):
-        p = points3(points)
+    def closest_point(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        p = _points(points)
         hx, hy = self.size[0] / 2, self.size[1] / 2
         q = np.column_stack(
             [np.clip(p[:, 0], -hx, hx), np.clip(p[:, 1], -hy, hy), np.zeros(len(p))]
@@ -217,7 +210,9 @@ class Plane(_Rect):
         return q, n
 
 
-def _arc_closest(u, w, half_angle, r):
+def _arc_closest(
+    u: np.ndarray, w: np.ndarray, half_angle: float, r: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Closest point on the arc ``(r sin t, r cos t)``, ``|t| <= half_angle``, to ``(u, w)``.
 
     Clamping the polar angle is exact: outside the arc the nearer end is the one on the
@@ -242,8 +237,7 @@ class Cylinder(_Rect):
 
     def __post_init__(self) -> None:
         sx, sy, r = self._init_size_radius()
-        if self.axis not in ("x", "y"):
-            raise ValueError(f"axis: must be 'x' or 'y', got {self.axis!r}")
+        choice(self.axis, "axis", ("x", "y"))
         half = (sx if self.axis == "y" else sy) / 2
         self._check_below_radius(half, f"half-width across the axis ({half})", r)
 
@@ -251,7 +245,7 @@ class Cylinder(_Rect):
     def _ui(self) -> int:
         return 0 if self.axis == "y" else 1
 
-    def height_normal(self, xy):
+    def height_normal(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         a = _xy(xy)
         ok = self.contains_xy(a)
         r = self.radius
@@ -264,7 +258,7 @@ class Cylinder(_Rect):
         n[~ok] = np.nan
         return h, n
 
-    def height_normal_at(self, x, y):
+    def height_normal_at(self, x: float, y: float) -> tuple[float, float, float, float]:
         if not self._inside(x, y):
             return _NAN4
         r = self.radius
@@ -274,8 +268,8 @@ class Cylinder(_Rect):
             return (s - r, u / r, 0.0, s / r)
         return (s - r, 0.0, u / r, s / r)
 
-    def closest_point(self, points):
-        p = points3(points)
+    def closest_point(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        p = _points(points)
         r = self.radius
         ui, wi = self._ui, 1 - self._ui
         half_u, half_w = self.size[ui] / 2, self.size[wi] / 2
@@ -306,7 +300,7 @@ class SphereCap(_Rect):
         half = math.hypot(sx / 2, sy / 2)
         self._check_below_radius(half, f"half-diagonal ({half:.6g})", r)
 
-    def height_normal(self, xy):
+    def height_normal(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         a = _xy(xy)
         ok = self.contains_xy(a)
         r = self.radius
@@ -316,15 +310,15 @@ class SphereCap(_Rect):
         n[~ok] = np.nan
         return h, n
 
-    def height_normal_at(self, x, y):
+    def height_normal_at(self, x: float, y: float) -> tuple[float, float, float, float]:
         if not self._inside(x, y):
             return _NAN4
         r = self.radius
         s = math.sqrt(r * r - x * x - y * y)
         return (s - r, x / r, y / r, s / r)
 
-    def closest_point(self, points):
-        p = points3(points)
+    def closest_point(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        p = _points(points)
         r = self.radius
         hx, hy = self.size[0] / 2, self.size[1] / 2
         c = np.array([0.0, 0.0, -r])
@@ -365,54 +359,6 @@ class SphereCap(_Rect):
 # ============================================================================ mesh surface
 
 
-def _mesh_outline(mesh: TriangleMesh, simplify: float, fill_holes_below: float = 0.0) -> Polygon:
-    """Top-view silhouette: union of the projected triangles, very slightly simplified.
-
-    Holes smaller than ``fill_holes_below`` (m²) are filled: the visible top of a closed organ
-    misses slivers of faces that are only partly visible near folds, which would otherwise
-    leave pin-holes in the outline where the height raster has values.
-    """
-    tri = mesh.triangles()[:, :, :2]
-    area2 = np.abs(
-        (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
-        - (tri[:, 1, 1] - tri[:, 0, 1]) * (tri[:, 2, 0] - tri[:, 0, 0])
-    )
-    tri = tri[area2 > 0]
-    if len(tri) == 0:
-        raise ValueError("mesh: its top view has no area (all faces vertical or degenerate)")
-    polys = shapely.polygons(np.concatenate([tri, tri[:, :1]], axis=1))
-    # A height field's projected triangles tile the plane edge to edge, which the coverage union
-    # merges ~20x faster than a general union; folds (a closed organ's rim) break the tiling,
-    # which shows as an error or as an area that no longer adds up.
-    total = float(np.sum(area2)) / 2
-    try:
-        u = shapely.coverage_union_all(polys)
-        if not (u.is_valid and abs(u.area - total) <= 1e-9 * total):
-            u = None
-    except shapely.errors.GEOSException:
-        u = None
-    if u is None:
-        u = shapely.union_all(polys)
-    # Float round-off leaves hairline slits between neighbouring projected triangles; a tiny
-    # closing (grow then shrink) seals them without moving the outline measurably.
-    eps = max(simplify * 1e-3, 1e-12)
-    u = u.buffer(eps, join_style="mitre").buffer(-eps, join_style="mitre")
-    if simplify > 0:
-        u = u.simplify(simplify, preserve_topology=True)
-    if u.geom_type == "MultiPolygon":
-        parts = sorted(u.geoms, key=lambda g: -g.area)
-        raise ValueError(
-            f"mesh: its top view falls into {len(parts)} separate pieces (areas "
-            f"{', '.join(f'{g.area:.3g}' for g in parts[:4])} m^2); keep one component"
-        )
-    if u.is_empty or u.geom_type != "Polygon":
-        raise ValueError("mesh: its top view has no area")
-    if fill_holes_below > 0 and u.interiors:
-        keep = [r for r in u.interiors if Polygon(r).area >= fill_holes_below]
-        u = Polygon(u.exterior, keep)
-    return orient(u, 1.0)
-
-
 @dataclass(frozen=True, eq=False)
 class MeshSurface(Surface):
     """The upward-visible part of a triangle mesh, as a height field.
@@ -448,19 +394,15 @@ class MeshSurface(Surface):
     _gy: np.ndarray = field(init=False, repr=False)
     _valid: np.ndarray = field(init=False, repr=False)
     _lists: tuple = field(init=False, repr=False)
-    _tree: object = field(init=False, repr=False)
-    _centroids: np.ndarray = field(init=False, repr=False)
-    _radii: np.ndarray = field(init=False, repr=False)
-    _tri: np.ndarray = field(init=False, repr=False)
+    _closest: ClosestPointFinder = field(init=False, repr=False)
     _face_normals: np.ndarray = field(init=False, repr=False)
-    _reach: float = field(init=False, repr=False)
 
     @classmethod
     def from_mesh(
         cls,
         mesh: TriangleMesh,
         scale: float = 1.0,
-        transform=None,
+        transform: ArrayLike | None = None,
         resolution: float = 0.25e-3,
     ) -> tuple[MeshSurface, np.ndarray]:
         """Scale, transform (4×4, applied after scale), then recentre into the phantom frame.
@@ -477,8 +419,6 @@ class MeshSurface(Surface):
         return cls(m.translated(offset), resolution), offset
 
     def __post_init__(self) -> None:
-        from scipy.spatial import cKDTree
-
         if not isinstance(self.mesh, TriangleMesh):
             raise ValueError(f"mesh: expected a TriangleMesh, got {type(self.mesh).__name__}")
         res = positive(self.resolution, "resolution")
@@ -516,18 +456,10 @@ class MeshSurface(Surface):
             object.__setattr__(self, name, arr)
         # Nested lists make the scalar path ~5x faster than indexing numpy scalars.
         object.__setattr__(self, "_lists", (hf.tolist(), sx.tolist(), sy.tolist(), valid.tolist()))
-        outline = _mesh_outline(top_mesh, simplify=res * 0.02, fill_holes_below=25 * res * res)
+        outline = top_view_outline(top_mesh, simplify=res * 0.02, fill_holes_below=25 * res * res)
         object.__setattr__(self, "_footprint", outline)
-        ttri = top_mesh.triangles()
-        tcen = ttri.mean(axis=1)
-        radii = np.max(np.linalg.norm(ttri - tcen[:, None, :], axis=2), axis=1)
-        reach = float(np.max(radii))
-        object.__setattr__(self, "_tri", ttri)
+        object.__setattr__(self, "_closest", ClosestPointFinder(top_mesh))
         object.__setattr__(self, "_face_normals", top_mesh.face_normals())
-        object.__setattr__(self, "_radii", radii)
-        object.__setattr__(self, "_centroids", tcen)
-        object.__setattr__(self, "_tree", cKDTree(tcen))
-        object.__setattr__(self, "_reach", reach)
 
     # ----------------------------------------------------------------- footprint
     @property
@@ -543,7 +475,7 @@ class MeshSurface(Surface):
     def max_height(self) -> float:
         return float(self.top_mesh.vertices[:, 2].max())
 
-    def contains_xy(self, xy) -> np.ndarray:
+    def contains_xy(self, xy: ArrayLike) -> np.ndarray:
         a = _xy(xy)
         i = np.rint((a[:, 0] - self._x0) / self.resolution)
         j = np.rint((a[:, 1] - self._y0) / self.resolution)
@@ -554,7 +486,7 @@ class MeshSurface(Surface):
         return out
 
     # ----------------------------------------------------------------- queries
-    def height_normal(self, xy):
+    def height_normal(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         a = _xy(xy)
         res = self.resolution
         fx = (a[:, 0] - self._x0) / res
@@ -566,7 +498,7 @@ class MeshSurface(Surface):
         tx = fx - i
         ty = fy - j
 
-        def interp(g):
+        def interp(g: np.ndarray) -> np.ndarray:
             return (
                 g[i, j] * (1 - tx) * (1 - ty)
                 + g[i + 1, j] * tx * (1 - ty)
@@ -582,7 +514,7 @@ class MeshSurface(Surface):
         n[~ok] = np.nan
         return h, n
 
-    def height_normal_at(self, x, y):
+    def height_normal_at(self, x: float, y: float) -> tuple[float, float, float, float]:
         res = self.resolution
         fx = (x - self._x0) / res
         fy = (y - self._y0) / res
@@ -608,51 +540,9 @@ class MeshSurface(Surface):
         inv = 1.0 / math.sqrt(1.0 + sx * sx + sy * sy)
         return (h, -sx * inv, -sy * inv, inv)
 
-    def closest_point(self, points):
-        p = points3(points)
-        q = np.empty_like(p)
-        n = np.empty_like(p)
-        for s in range(0, len(p), 4096):  # bounded memory for the candidate pairs
-            q[s : s + 4096], n[s : s + 4096] = self._closest_chunk(p[s : s + 4096])
-        return q, n
-
-    def _closest_chunk(self, p):
-        from itertools import chain
-
-        tri = self._tri
-        # The exact distance to the faces of the k nearest centroids bounds the answer from
-        # above; a face can only beat that bound if its centroid lies within bound + its own
-        # radius, which is the candidate set searched exactly. The ball grows with the distance,
-        # so this is fast near the tissue (where the probe is) and slower far from it.
-        k = min(8, len(tri))
-        _, near = self._tree.query(p, k=k)
-        near = near.reshape(len(p), k)
-        pk = np.repeat(p, k, axis=0)
-        t0 = tri[near.ravel()]
-        q0, _ = closest_points_on_triangles(pk, t0[:, 0], t0[:, 1], t0[:, 2])
-        bound = np.linalg.norm(pk - q0, axis=1).reshape(len(p), k).min(axis=1)
-        cand = self._tree.query_ball_point(p, bound + self._reach + 1e-12)
-        counts = np.fromiter(map(len, cand), dtype=np.int64, count=len(p))
-        flat = np.fromiter(chain.from_iterable(cand), dtype=np.int64, count=int(counts.sum()))
-        qi = np.repeat(np.arange(len(p)), counts)
-        keep = (
-            np.linalg.norm(p[qi] - self._centroids[flat], axis=1) - self._radii[flat]
-            <= bound[qi] + 1e-12
-        )
-        qi, flat = qi[keep], flat[keep]
-        t = tri[flat]
-        qq, _ = closest_points_on_triangles(p[qi], t[:, 0], t[:, 1], t[:, 2])
-        dist = np.linalg.norm(p[qi] - qq, axis=1)
-        # Per query, the candidate with the smallest distance.
-        order = np.lexsort((dist, qi))
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = qi[order][1:] != qi[order][:-1]
-        best = order[first]
-        q = np.empty_like(p)
-        n = np.empty_like(p)
-        q[qi[best]] = qq[best]
-        n[qi[best]] = self._face_normals[flat[best]]
-        return q, n
+    def closest_point(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        q, face = self._closest.query(_points(points))
+        return q, self._face_normals[face]
 
     def to_mesh(self, resolution: float = 0.5e-3) -> TriangleMesh:
         """The visible top of the mesh itself (``resolution`` is not needed: it is exact)."""

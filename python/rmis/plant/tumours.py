@@ -24,11 +24,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
-from rmis.geometry import TriangleMesh, VerticalRayCaster
-from rmis.plant._fields import points3, positive
+from rmis._validate import as_array, number, positive, vector
+from rmis.geometry import TriangleMesh, VerticalRayCaster, top_view_outline
 from rmis.plant.materials import Material
 
 __all__ = ["Disc", "Ellipsoid", "ExtrudedPolygon", "MeshTumour", "Tumour"]
@@ -38,20 +39,13 @@ __all__ = ["Disc", "Ellipsoid", "ExtrudedPolygon", "MeshTumour", "Tumour"]
 OUTLINE_VERTICES = 512
 
 
-def _xy(xy) -> np.ndarray:
+def _xy(xy: ArrayLike) -> np.ndarray:
     a = np.asarray(xy, dtype=np.float64)
     if a.ndim == 1 and a.shape[0] in (2, 3):
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] < 2:
         raise ValueError(f"xy: expected shape (N, 2), got {np.shape(xy)}")
     return a[:, :2]
-
-
-def _finite(v, name: str) -> float:
-    x = float(v)
-    if not math.isfinite(x):
-        raise ValueError(f"{name}: must be finite, got {v}")
-    return x
 
 
 class Tumour(ABC):
@@ -65,14 +59,15 @@ class Tumour(ABC):
     def outline(self) -> Polygon: ...
 
     @abstractmethod
-    def column(self, xy) -> tuple[np.ndarray, np.ndarray]: ...
+    def column(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]: ...
 
     @abstractmethod
     def bounds3d(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box ``(lo (3,), hi (3,))`` enclosing the tumour."""
 
-    def contains(self, points) -> np.ndarray:
-        p = points3(points)
+    def contains(self, points: ArrayLike) -> np.ndarray:
+        """Whether each point ``(N, 3)`` (or a single point) lies inside the tumour."""
+        p = as_array(np.atleast_2d(points), "points", 2, 3)
         out = np.zeros(len(p), dtype=bool)
         lo, hi = self.bounds3d()
         m = np.all((p >= lo) & (p <= hi), axis=1)
@@ -85,7 +80,7 @@ class Tumour(ABC):
         with np.errstate(invalid="ignore"):
             return (p[:, 2] <= top) & (p[:, 2] >= bot)
 
-    def top_height(self, xy) -> np.ndarray:
+    def top_height(self, xy: ArrayLike) -> np.ndarray:
         return self.column(xy)[0]
 
     @property
@@ -93,7 +88,7 @@ class Tumour(ABC):
         return float(self.outline().area)
 
 
-def _check_modulus(self) -> None:
+def _check_modulus(self: Ellipsoid | Disc | ExtrudedPolygon | MeshTumour) -> None:
     object.__setattr__(self, "youngs_modulus", positive(self.youngs_modulus, "youngs_modulus"))
     if self.material is not None and not isinstance(self.material, Material):
         raise ValueError(f"material: expected a Material, got {type(self.material).__name__}")
@@ -111,13 +106,9 @@ class Ellipsoid(Tumour):
     shape: str = field(default="ellipsoid", init=False)
 
     def __post_init__(self) -> None:
-        c = tuple(_finite(v, f"center[{i}]") for i, v in enumerate(self.center))
-        r = tuple(positive(v, f"radii[{i}]") for i, v in enumerate(self.radii))
-        if len(c) != 3 or len(r) != 3:
-            raise ValueError("center, radii: need three values each")
-        object.__setattr__(self, "center", c)
-        object.__setattr__(self, "radii", r)
-        object.__setattr__(self, "angle", _finite(self.angle, "angle"))
+        object.__setattr__(self, "center", vector(self.center, "center", 3))
+        object.__setattr__(self, "radii", vector(self.radii, "radii", 3, positive=True))
+        object.__setattr__(self, "angle", number(self.angle, "angle"))
         _check_modulus(self)
 
     def _local(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -134,19 +125,19 @@ class Ellipsoid(Tumour):
         y = self.center[1] + sa * u + ca * v
         return orient(Polygon(np.column_stack([x, y])), 1.0)
 
-    def column(self, xy):
+    def column(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         u, v = self._local(_xy(xy))
         s2 = 1.0 - u * u - v * v
         with np.errstate(invalid="ignore"):
             s = np.where(s2 >= 0, np.sqrt(s2), np.nan)
         return self.center[2] + self.radii[2] * s, self.center[2] - self.radii[2] * s
 
-    def _contains(self, p):
+    def _contains(self, p: np.ndarray) -> np.ndarray:
         u, v = self._local(p[:, :2])
         w = (p[:, 2] - self.center[2]) / self.radii[2]
         return u * u + v * v + w * w <= 1.0
 
-    def bounds3d(self):
+    def bounds3d(self) -> tuple[np.ndarray, np.ndarray]:
         # The rotated ellipse's exact top-view half-extents.
         ca, sa = math.cos(self.angle), math.sin(self.angle)
         a, b = self.radii[0], self.radii[1]
@@ -170,13 +161,10 @@ class Disc(Tumour):
     shape: str = field(default="disc", init=False)
 
     def __post_init__(self) -> None:
-        c = tuple(_finite(v, f"center[{i}]") for i, v in enumerate(self.center))
-        if len(c) != 2:
-            raise ValueError(f"center: expected (x, y), got {self.center!r}")
-        object.__setattr__(self, "center", c)
+        object.__setattr__(self, "center", vector(self.center, "center", 2))
         object.__setattr__(self, "radius", positive(self.radius, "radius"))
         object.__setattr__(self, "height", positive(self.height, "height"))
-        object.__setattr__(self, "z_top", _finite(self.z_top, "z_top"))
+        object.__setattr__(self, "z_top", number(self.z_top, "z_top"))
         _check_modulus(self)
 
     def outline(self) -> Polygon:
@@ -185,14 +173,14 @@ class Disc(Tumour):
         y = self.center[1] + self.radius * np.sin(t)
         return orient(Polygon(np.column_stack([x, y])), 1.0)
 
-    def column(self, xy):
+    def column(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         a = _xy(xy)
         r2 = (a[:, 0] - self.center[0]) ** 2 + (a[:, 1] - self.center[1]) ** 2
         inside = r2 <= self.radius**2
         top = np.where(inside, self.z_top, np.nan)
         return top, top - self.height
 
-    def bounds3d(self):
+    def bounds3d(self) -> tuple[np.ndarray, np.ndarray]:
         lo = np.array(
             [self.center[0] - self.radius, self.center[1] - self.radius, self.z_top - self.height]
         )
@@ -238,7 +226,7 @@ class ExtrudedPolygon(Tumour):
         object.__setattr__(self, "_poly", poly)
         shapely.prepare(poly)
         object.__setattr__(self, "height", positive(self.height, "height"))
-        object.__setattr__(self, "z_top", _finite(self.z_top, "z_top"))
+        object.__setattr__(self, "z_top", number(self.z_top, "z_top"))
         _check_modulus(self)
 
     def outline(self) -> Polygon:
@@ -257,12 +245,12 @@ class ExtrudedPolygon(Tumour):
             out[m] = shapely.intersects_xy(self._poly, a[m, 0], a[m, 1])
         return out
 
-    def column(self, xy):
+    def column(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         inside = self._inside_xy(_xy(xy))
         top = np.where(inside, self.z_top, np.nan)
         return top, top - self.height
 
-    def bounds3d(self):
+    def bounds3d(self) -> tuple[np.ndarray, np.ndarray]:
         xmin, ymin, xmax, ymax = self._poly.bounds
         return (
             np.array([xmin, ymin, self.z_top - self.height]),
@@ -300,19 +288,17 @@ class MeshTumour(Tumour):
             )
         object.__setattr__(self, "mesh", mesh)
         _check_modulus(self)
-        from rmis.plant.surfaces import _mesh_outline
-
         object.__setattr__(self, "_caster", VerticalRayCaster(mesh))
-        object.__setattr__(self, "_outline", _mesh_outline(mesh, simplify=1e-6))
+        object.__setattr__(self, "_outline", top_view_outline(mesh, simplify=1e-6))
 
     def outline(self) -> Polygon:
         return self._outline
 
-    def column(self, xy):
+    def column(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         return self._caster.top_bottom(_xy(xy))
 
-    def _contains(self, p):
+    def _contains(self, p: np.ndarray) -> np.ndarray:
         return self._caster.inside(p)
 
-    def bounds3d(self):
+    def bounds3d(self) -> tuple[np.ndarray, np.ndarray]:
         return self.mesh.bounds()

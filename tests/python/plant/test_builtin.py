@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
+from shapely import contains_xy
+from shapely.geometry import Polygon
 
 from rmis.plant import builtin
 from rmis.plant.phantom import load_phantom, phantom_from_dict
@@ -59,8 +63,6 @@ def test_curved_plate_follows_the_surface_2_mm_under_it():
     inner = plate.outline().buffer(-0.3e-3)
     x0, y0, x1, y1 = inner.bounds
     g = np.stack(np.meshgrid(np.linspace(x0, x1, 25), np.linspace(y0, y1, 25)), -1).reshape(-1, 2)
-    from shapely import contains_xy
-
     g = g[contains_xy(inner, g[:, 0], g[:, 1])]
     top, bottom = plate.column(g)
     cover = p.surface.height(g) - top
@@ -69,8 +71,6 @@ def test_curved_plate_follows_the_surface_2_mm_under_it():
 
 
 def test_ellipse_polygon_and_conformal_plate():
-    from shapely.geometry import Polygon
-
     v = builtin.ellipse_polygon((0.001, 0.002), (0.004, 0.002), 0.5, n=64)
     poly = Polygon(v)
     assert poly.exterior.is_ccw and poly.area == pytest.approx(np.pi * 0.004 * 0.002, rel=1e-12)
@@ -117,8 +117,6 @@ def test_builtins_need_no_shared_data(monkeypatch, tmp_path):
 def test_smooth_random_polygon():
     rng = np.random.default_rng(3)
     v = builtin.smooth_random_polygon(rng, 80e-6, center=(0.01, -0.02))
-    from shapely.geometry import Polygon
-
     poly = Polygon(v)
     assert poly.is_valid and poly.exterior.is_ccw
     assert poly.area == pytest.approx(80e-6, rel=1e-12)
@@ -130,8 +128,6 @@ def test_smooth_random_polygon():
 
 
 def test_kidney_queries_are_fast_enough_for_500_hz():
-    import time
-
     s = load_phantom("kidney").surface
     pts = np.random.default_rng(0).uniform([-0.04, -0.015], [0.04, 0.015], size=(3000, 2)).tolist()
     best = np.inf

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rmis.data import shared_data_dir
+from rmis.datasets.ecoflex import load_ecoflex_runs
 from rmis.plant.materials import (
     LAWS,
     PRESETS,
@@ -116,8 +117,6 @@ def test_presets_reproduce_the_instron_curves(preset):
     root = shared_data_dir()
     if root is None:
         pytest.skip("shared data folder absent (set RMIS_SHARED_DATA): no Ecoflex curves")
-    from rmis.datasets.ecoflex import load_ecoflex_runs
-
     runs = load_ecoflex_runs(PRESET_RECIPE[preset], root)
     assert len(runs) == 10
     lam = np.concatenate([r.stretch for r in runs])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rmis.data import shared_data_dir
-from rmis.geometry import TriangleMesh, write_mesh
+from rmis.geometry import TriangleMesh, merge_meshes, write_mesh
 from rmis.plant.phantom import Phantom, load_phantom
 from rmis.plant.surfaces import SphereCap
 
@@ -188,7 +188,7 @@ def test_surface_mesh_is_ground_truth():
         ({"tumours__1__radius": -0.002}, r"tumours\[1\]\.radius: must be > 0, got -0.002"),
         ({"tumours__0__radii": [0.007, 0.0, 0.003]}, r"tumours\[0\]\.radii\[1\]: must be > 0"),
         ({"surface__size": [0.04, -0.04]}, r"surface\.size\[1\]: must be > 0"),
-        ({"surface__size": [0.04]}, r"surface\.size: expected a list of 2"),
+        ({"surface__size": [0.04]}, r"surface\.size: must be a list of 2"),
         ({"surface__thickness": 0}, r"surface\.thickness: must be > 0"),
         ({"material__youngs_modulus": -1.0}, r"material"),
         ({"tumours__0__youngs_modulus": 0.0}, r"tumours\[0\]\.youngs_modulus: must be > 0"),
@@ -226,6 +226,21 @@ def test_surface_mesh_is_ground_truth():
     ],
 )
 def test_validation_errors_name_the_field(changes, match):
+    with pytest.raises(ValueError, match=match):
+        load_phantom(spec(**changes))
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        # A spec file's string is a typo to report, not a number to convert.
+        ({"tumours__1__radius": "0.004"}, r"tumours\[1\]\.radius: must be a number, got '0.004'"),
+        ({"surface__thickness": True}, r"surface\.thickness: must be a number, got True"),
+        ({"surface__size": [0.04, "0.04"]}, r"surface\.size\[1\]: must be a number"),
+        ({"material__friction": "0.3"}, r"material\.friction: must be a number"),
+    ],
+)
+def test_spec_numbers_must_be_numbers(changes, match):
     with pytest.raises(ValueError, match=match):
         load_phantom(spec(**changes))
 
@@ -367,8 +382,6 @@ def test_kidney_shared_example():
 
 
 def test_mesh_tumour_components(sphere_mesh):
-    from rmis.geometry import merge_meshes
-
     a = sphere_mesh(0.003, [-0.008, 0.0, -0.006], n_lat=16, n_lon=32)
     b = sphere_mesh(0.002, [0.008, 0.004, -0.005], n_lat=16, n_lon=32)
     frag = TriangleMesh([[0, 0, -0.01], [1e-4, 0, -0.01], [0, 1e-4, -0.01]], [[0, 1, 2]])

@@ -158,10 +158,14 @@ def test_spec_validation_names_the_field(d, field):
         sensor_spec_from_dict(d)
 
 
-def test_spec_from_dict_accepts_none_strings_and_custom_field_name():
+def test_spec_from_dict_accepts_none_rejects_strings_and_custom_field_name():
     assert sensor_spec_from_dict(None) == SensorSpec()
-    spec = sensor_spec_from_dict({"noise_std": "5e-3", "rate_hz": 1000, "dropout_length": 2})
+    spec = sensor_spec_from_dict({"noise_std": 5e-3, "rate_hz": 1000, "dropout_length": 2})
     assert spec.noise_std == 0.005 and spec.rate_hz == 1000.0 and spec.dropout_length == 2
+    # A spec is strict (rmis reads YAML 1.2 floats, so 5e-3 is never left a string).
+    with pytest.raises(ValueError, match=r"sensor\.noise_std: must be a number, got '5e-3'"):
+        sensor_spec_from_dict({"noise_std": "5e-3"})
+    assert sensor_spec_from_dict({"bias_drift_tau": math.inf}).bias_drift_tau == math.inf
     with pytest.raises(ValueError, match=r"phantom\.sensor\.noise_std"):
         sensor_spec_from_dict({"noise_std": -1}, field="phantom.sensor")
     with pytest.raises(ValueError, match="mapping"):
@@ -176,7 +180,7 @@ def test_measure_rejects_bad_input():
         s.measure(np.zeros(3), 0.0)
     with pytest.raises(ValueError, match="finite"):
         s.measure([0, 0, np.nan, 0, 0, 0], 0.0)
-    with pytest.raises(ValueError, match="t must be finite"):
+    with pytest.raises(ValueError, match="t: must be finite"):
         s.measure(np.zeros(6), math.inf)
     with pytest.raises(ValueError, match="rng"):
         ForceSensor(SensorSpec(), rng="seed")

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from rmis.geometry import TriangleMesh
 from rmis.plant.surfaces import Cylinder, MeshSurface, Plane, SphereCap
@@ -97,8 +98,6 @@ def test_closest_point_against_dense_sampling(surface):
     np.testing.assert_allclose(q[:, 2], hq, atol=1e-12)
     np.testing.assert_allclose(n, surface.normal(q[:, :2] * (1 - 1e-12)), atol=1e-9)
     # ... and no sample of the surface is closer.
-    from scipy.spatial import cKDTree
-
     ds, _ = cKDTree(dense_samples(surface)).query(p)
     assert np.all(d <= ds + 1e-12)
     assert np.all(ds - d < 2e-4)  # a 0.125 mm sample grid comes this close
@@ -144,6 +143,8 @@ def test_validation_names_the_field():
         SphereCap((0.08, 0.08), 0.05)  # corners off the sphere
     with pytest.raises(ValueError, match="points"):
         Plane((0.04, 0.04)).closest_point(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="radius: must be a number, got True"):
+        Cylinder((0.04, 0.04), True, "y")
 
 
 @pytest.mark.parametrize("surface", surfaces()[1:], ids=lambda s: f"{s.kind}")

@@ -76,6 +76,16 @@ def test_invalid_shapes_name_the_field():
         Disc((0, 0), 0.004, 0, -0.001, 1e3)
 
 
+def test_a_bool_is_not_a_length_or_a_modulus():
+    # float(True) is 1.0: the old shared check took True for a 1 m radius.
+    with pytest.raises(ValueError, match="radius: must be a number, got True"):
+        Disc((0, 0), True, 0, 0.003, 60e3)
+    with pytest.raises(ValueError, match="height: must be a number, got True"):
+        ExtrudedPolygon([[0, 0], [0.01, 0], [0, 0.01]], 0, True, 60e3)
+    with pytest.raises(ValueError, match="youngs_modulus: must be a number, got True"):
+        Ellipsoid((0, 0, 0), (0.01, 0.01, 0.003), True)
+
+
 def test_material_is_carried():
     m = Material(youngs_modulus=10e3)
     t = Disc((0, 0), 0.004, 0, 0.003, 10e3, m)
