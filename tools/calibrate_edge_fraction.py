@@ -15,18 +15,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString
+from shapely.geometry import LineString, Polygon
 
+from rmis.palpation import SweepPath
 from rmis.pipeline import localize
 
 DEFAULT = Path(__file__).resolve().parents[1] / "examples" / "phantoms" / "calibration-disc.yaml"
 
 
-def crossing(path, outlines) -> float:
+def crossing(path: SweepPath, outlines: Sequence[Polygon]) -> float:
     """The path coordinate where the path's line crosses an actual outline, nearest its middle."""
     a = path.origin - 20e-3 * path.axis
     b = path.origin + 40e-3 * path.axis
@@ -39,7 +41,7 @@ def crossing(path, outlines) -> float:
     return best
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("phantom", nargs="?", default=str(DEFAULT))
     ap.add_argument("--paths", type=int, default=16)
@@ -49,10 +51,11 @@ def main(argv=None) -> int:
     qs, per_seed = [], []
     for seed in range(args.seeds):
         r = localize(args.phantom, args.paths, seed=seed, figures=False)
-        plan = r.edge_scan.plan
+        if r.edge_scans is None:
+            raise SystemExit(f"{args.phantom}: no tumour found on seed {seed} ({r.reason})")
         q_seed = []
-        for e, p in zip(r.edges, plan.paths, strict=True):
-            if not e.accepted or e.fit.params is None:
+        for e, p in zip(r.edges, r.edge_scans.plan.paths, strict=True):
+            if not e.accepted or e.fit is None or e.fit.params is None:
                 continue
             _, _, m, w = e.fit.params
             la = crossing(p, r.actual_outlines)

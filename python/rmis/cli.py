@@ -3,14 +3,46 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from typing import Any, NoReturn
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
 
 from rmis import __version__
+from rmis.demo import run_force_map_demo
+from rmis.metrics import RESULT_KEYS
+from rmis.pipeline import LocalizeResult, localize, table1, teleop
+from rmis.pipeline.table1 import DIGITS, HEADERS, format_number
+from rmis.plant.phantom import parse_yaml
+from rmis.plant.render import show
+
+__all__ = ["build_parser", "main"]
+
+ProgressCallback = Callable[[str, float], None]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's usage errors in the one-line form every rmis error takes,
+    ``rmis: error: <argument>: <problem>``, exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        m = re.fullmatch(r"argument ([^:]+): (.*)", message, flags=re.DOTALL)
+        if m:
+            message = f"{m[1]}: {m[2]}"
+        elif m := re.fullmatch(r"the following arguments are required: (.*)", message):
+            message = f"{m[1]}: must be given"
+        elif m := re.fullmatch(r"unrecognized arguments: (.*)", message):
+            message = f"{m[1]}: unrecognized argument"
+        self.exit(2, f"rmis: error: {message}\n")
 
 
 @contextmanager
-def _progress(enabled: bool, overall: str | None = None):
+def _progress(enabled: bool, overall: str | None = None) -> Iterator[ProgressCallback | None]:
     """A rich progress display on stderr (stdout stays clean for ``--json``), fed by the
     library's ``progress(stage, fraction)`` callbacks. Each stage gets its own bar; with
     ``overall``, that stage is one bar and every other stage shares a second one, so a long
@@ -18,9 +50,6 @@ def _progress(enabled: bool, overall: str | None = None):
     if not enabled:
         yield None
         return
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
-
     columns = (
         TextColumn("{task.description:<40}"),
         BarColumn(),
@@ -28,7 +57,7 @@ def _progress(enabled: bool, overall: str | None = None):
         TimeElapsedColumn(),
     )
     with Progress(*columns, console=Console(stderr=True)) as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, Any] = {}
 
         def update(stage: str, fraction: float) -> None:
             key = stage if overall is None or stage == overall else "_stage"
@@ -39,9 +68,7 @@ def _progress(enabled: bool, overall: str | None = None):
         yield update
 
 
-def _demo(args) -> int:
-    from rmis.demo import run_force_map_demo
-
+def _demo(args: argparse.Namespace) -> int:
     r = run_force_map_demo(args.out, seed=args.seed)
     print(f"force map and centroids: {r.figure}")
     print(f"summary: {r.summary}")
@@ -54,17 +81,13 @@ def _demo(args) -> int:
     return 0
 
 
-def _plant_show(args) -> int:
-    from rmis.plant.render import show
-
+def _plant_show(args: argparse.Namespace) -> int:
     for path in show(args.phantom, args.out):
         print(path)
     return 0
 
 
-def _teleop(args) -> int:
-    from rmis.control import teleop
-
+def _teleop(args: argparse.Namespace) -> int:
     r = teleop(args.phantom, seconds=args.seconds, out_dir=args.out, seed=args.seed)
     for path in (r.log_csv, r.log_npz, r.plot_png, r.summary_json):
         print(path)
@@ -73,11 +96,9 @@ def _teleop(args) -> int:
     return 0
 
 
-def _options(pairs: list[str]) -> dict:
+def _options(pairs: Sequence[str]) -> dict[str, Any]:
     """``--set KEY=VALUE`` pairs as keyword options; values are read as YAML scalars (``2e-3``,
     ``true``, ``null``, ``mls``), so they type themselves as a spec file's would."""
-    from rmis.plant.phantom import parse_yaml
-
     options = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
@@ -90,17 +111,7 @@ def _options(pairs: list[str]) -> dict:
     return options
 
 
-def _print_localize(r) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    from rmis.metrics import RESULT_KEYS
-
-    def cell(v, digits):
-        return "—" if v is None or v != v else f"{v:.{digits}f}"
-
-    names = ("sensitivity", "specificity", "IoU", "error (mm²)", "error (%)", "Hausdorff (mm)")
-    digits = (3, 3, 3, 1, 1, 2)
+def _print_localize(r: LocalizeResult) -> None:
     t = Table(title=f"{r.phantom}, {r.paths} paths per tumour")
     t.add_column("metric")
     t.add_column("all", justify="right")
@@ -109,8 +120,8 @@ def _print_localize(r) -> None:
     columns = [r.metrics.to_dict()] + [
         {} if tm.metrics is None else tm.metrics.to_dict() for tm in r.tumours
     ]
-    for key, name, d in zip(RESULT_KEYS, names, digits, strict=True):
-        t.add_row(name, *(cell(c.get(key), d) for c in columns))
+    for key in RESULT_KEYS:
+        t.add_row(HEADERS[key], *(format_number(c.get(key), DIGITS[key]) for c in columns))
     t.add_row("edges", "", *(f"{tm.edges_accepted}/{tm.edges_total}" for tm in r.tumours))
     out = Console()
     out.print(t)
@@ -124,9 +135,7 @@ def _print_localize(r) -> None:
         out.print(str(path))
 
 
-def _localize(args) -> int:
-    from rmis.pipeline import localize
-
+def _localize(args: argparse.Namespace) -> int:
     with _progress(not args.no_progress) as progress:
         r = localize(
             args.phantom,
@@ -144,9 +153,7 @@ def _localize(args) -> int:
     return 0
 
 
-def _table1(args) -> int:
-    from rmis.pipeline import table1
-
+def _table1(args: argparse.Namespace) -> int:
     with _progress(not args.no_progress, overall="table1") as progress:
         r = table1(
             seeds=args.seeds,
@@ -177,7 +184,9 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rmis", description=__doc__.splitlines()[0])
+    """The parser of the ``rmis`` command; each subcommand sets ``func``."""
+    doc = __doc__ or "rmis"
+    p = _Parser(prog="rmis", description=doc.splitlines()[0])
     p.add_argument("--version", action="version", version=f"rmis {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="force map and mean-shift centroids of a synthetic sweep")
@@ -187,12 +196,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     plant = sub.add_parser("plant", help="the test plant (robot, trocar, phantoms)")
     plant_sub = plant.add_subparsers(dest="plant_command", required=True)
-    show = plant_sub.add_parser(
+    show_p = plant_sub.add_parser(
         "show", help="render robot, trocar and phantom (PNG) and a top view of the phantom"
     )
-    show.add_argument("phantom", help="built-in name (planar, curved, kidney) or a spec file")
-    show.add_argument("--out", default="phantom.png", help="scene PNG; the top view goes beside it")
-    show.set_defaults(func=_plant_show)
+    show_p.add_argument("phantom", help="built-in name (planar, curved, kidney) or a spec file")
+    show_p.add_argument(
+        "--out", default="phantom.png", help="scene PNG; the top view goes beside it"
+    )
+    show_p.set_defaults(func=_plant_show)
 
     t = sub.add_parser(
         "teleop", help="a simulated surgeon sweeps a phantom in light contact through the trocar"
@@ -233,13 +244,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``rmis`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        status: int = args.func(args)
     except ValueError as exc:
         print(f"rmis: error: {exc}", file=sys.stderr)
         return 2
+    return status
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
-"""What `make demo` runs until the full palpation pipeline lands: a force map and its
-mean-shift centroids from a synthetic raster sweep over three tumours with known centres."""
+"""``rmis demo``: a force map and its mean-shift centroids from a synthetic raster sweep over
+three tumours with known centres (no plant: seconds, where ``make demo``'s ``rmis localize``
+takes minutes)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ from rmis.report.forcemap import plot_force_map
 
 @dataclass(frozen=True)
 class ForceMapDemo:
+    """What :func:`run_force_map_demo` wrote (``figure``, ``summary``) and found."""
+
     figure: Path
     summary: Path
     centers: np.ndarray  # (K, 2) m
@@ -26,8 +29,11 @@ class ForceMapDemo:
 
 
 def run_force_map_demo(
-    out_dir, seed: int = 0, resolution: float = 0.25e-3, bandwidth: float = 0.004
+    out_dir: str | Path, seed: int = 0, resolution: float = 0.25e-3, bandwidth: float = 0.004
 ) -> ForceMapDemo:
+    """Sweep three synthetic bumps (``seed``), map the force by MLS on a ``resolution`` grid,
+    find the centroids by mean shift (``bandwidth``), and write the figure and a JSON summary
+    into ``out_dir``."""
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

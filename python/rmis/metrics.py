@@ -18,14 +18,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import Any, TypeAlias
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 from scipy.optimize import linear_sum_assignment
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from rmis._validate import finite_array, non_negative, positive
+
 __all__ = [
+    "RESULT_KEYS",
+    "Outline",
     "OutlineMetrics",
     "as_polygon",
     "hausdorff_distance",
@@ -34,6 +40,9 @@ __all__ = [
     "multi_outline_metrics",
     "outline_metrics",
 ]
+
+#: An outline: a shapely (multi)polygon or an ``(N, 2)`` vertex array (m).
+Outline: TypeAlias = Polygon | MultiPolygon | ArrayLike
 
 MM2 = 1e6  # m² → mm²
 MM = 1e3
@@ -71,7 +80,7 @@ class OutlineMetrics:
     actual_area_mm2: float
     estimated_area_mm2: float
 
-    def to_dict(self, extended: bool = False) -> dict:
+    def to_dict(self, extended: bool = False) -> dict[str, float | None]:
         """The ``result.json`` ``metrics`` object; ``extended`` adds the four areas and both
         outline areas. Non-finite values become ``None`` (JSON has no NaN or infinity)."""
         d = asdict(self)
@@ -88,16 +97,9 @@ def metrics_from_areas(
 ) -> OutlineMetrics:
     """The metrics from the four areas' ingredients (m²): ``total`` is the reconstructed
     surface's top-view area, so TN = total − TP − FP − FN. ``hausdorff`` in m (optional)."""
-    vals = {}
-    for name, v in (("tp", tp), ("fp", fp), ("fn", fn), ("total", total)):
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: must be a number of m², got {v!r}") from None
-        if not (math.isfinite(x) and x >= 0):
-            raise ValueError(f"{name}: must be a finite area >= 0 (m²), got {v!r}")
-        vals[name] = x
-    tp, fp, fn, total = vals["tp"], vals["fp"], vals["fn"], vals["total"]
+    tp, fp, fn, total = (
+        non_negative(v, name) for name, v in (("tp", tp), ("fp", fp), ("fn", fn), ("total", total))
+    )
     tn = total - tp - fp - fn
     # Round-off of a union computed by shapely can make TN a hair negative; a real deficit cannot.
     if tn < -1e-9 * max(total, 1e-12):
@@ -123,7 +125,7 @@ def metrics_from_areas(
     )
 
 
-def as_polygon(geom, name: str) -> Polygon | MultiPolygon:
+def as_polygon(geom: Outline | BaseGeometry, name: str) -> Polygon | MultiPolygon:
     """A valid, non-empty polygon from a shapely (multi)polygon or an ``(N, 2)`` vertex array
     (m); anything else raises ``ValueError`` naming ``name``."""
     if isinstance(geom, BaseGeometry):
@@ -131,14 +133,7 @@ def as_polygon(geom, name: str) -> Polygon | MultiPolygon:
             raise ValueError(f"{name}: must be a polygon, got a {geom.geom_type}")
         poly = geom
     else:
-        try:
-            xy = np.asarray(geom, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: cannot be read as (N, 2) vertices or a polygon") from None
-        if xy.ndim != 2 or xy.shape[1] != 2:
-            raise ValueError(f"{name}: vertices must have shape (N, 2), got {xy.shape}")
-        if not np.isfinite(xy).all():
-            raise ValueError(f"{name}: vertices contain NaN or infinity")
+        xy = finite_array(geom, name, (None, 2))
         if len(xy) > 1 and np.array_equal(xy[0], xy[-1]):
             xy = xy[:-1]
         if len(xy) < 3:
@@ -153,14 +148,11 @@ def as_polygon(geom, name: str) -> Polygon | MultiPolygon:
     return poly
 
 
-def _region(region) -> tuple[BaseGeometry | None, float]:
+def _region(region: Outline | float) -> tuple[BaseGeometry | None, float]:
     """``region``: a polygon / vertex array (the top view of the reconstructed surface) or its
     area as a number (m²)."""
     if isinstance(region, int | float | np.floating | np.integer) and not isinstance(region, bool):
-        x = float(region)
-        if not (math.isfinite(x) and x > 0):
-            raise ValueError(f"region: an area must be a finite number > 0 (m²), got {region!r}")
-        return None, x
+        return None, positive(region, "region")
     poly = as_polygon(region, "region")
     return poly, float(poly.area)
 
@@ -169,7 +161,7 @@ def _boundary_points(geom: BaseGeometry, spacing: float) -> np.ndarray:
     return shapely.get_coordinates(shapely.segmentize(geom.boundary, spacing))
 
 
-def hausdorff_distance(a, b, tolerance: float = 1e-5) -> float:
+def hausdorff_distance(a: Outline, b: Outline, tolerance: float = 1e-5) -> float:
     """Hausdorff distance (m) between the boundaries of outlines ``a`` and ``b``.
 
     Each boundary is sampled every ``tolerance`` and the distances taken exactly to the other
@@ -178,8 +170,7 @@ def hausdorff_distance(a, b, tolerance: float = 1e-5) -> float:
     measures vertex to vertex, which on two squares of few vertices can be off by their edge
     length.
     """
-    if not (math.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"tolerance: must be a positive length (m), got {tolerance!r}")
+    tolerance = positive(tolerance, "tolerance")
     pa, pb = as_polygon(a, "a"), as_polygon(b, "b")
     ba, bb = pa.boundary, pb.boundary
     d_ab = shapely.distance(shapely.points(_boundary_points(pa, tolerance)), bb)
@@ -187,7 +178,9 @@ def hausdorff_distance(a, b, tolerance: float = 1e-5) -> float:
     return float(max(d_ab.max(), d_ba.max()))
 
 
-def _score(actual: BaseGeometry, estimated: BaseGeometry, region) -> OutlineMetrics:
+def _score(
+    actual: BaseGeometry, estimated: BaseGeometry, region: Outline | float
+) -> OutlineMetrics:
     area_poly, total = _region(region)
     tp = actual.intersection(estimated).area
     fp = estimated.difference(actual).area
@@ -202,7 +195,7 @@ def _score(actual: BaseGeometry, estimated: BaseGeometry, region) -> OutlineMetr
     return metrics_from_areas(tp, fp, fn, total, h)
 
 
-def outline_metrics(actual, estimated, region) -> OutlineMetrics:
+def outline_metrics(actual: Outline, estimated: Outline, region: Outline | float) -> OutlineMetrics:
     """Scores of one estimated outline against one actual outline.
 
     ``region`` is the reconstructed surface's top view: a polygon (TN is its area outside both
@@ -211,7 +204,7 @@ def outline_metrics(actual, estimated, region) -> OutlineMetrics:
     return _score(as_polygon(actual, "actual"), as_polygon(estimated, "estimated"), region)
 
 
-def _union(outlines, name: str) -> BaseGeometry:
+def _union(outlines: Any, name: str) -> BaseGeometry:
     if isinstance(outlines, BaseGeometry) or (
         isinstance(outlines, np.ndarray) and outlines.ndim == 2
     ):
@@ -220,13 +213,17 @@ def _union(outlines, name: str) -> BaseGeometry:
     return shapely.union_all(polys) if polys else Polygon()
 
 
-def multi_outline_metrics(actual: Sequence, estimated: Sequence, region) -> OutlineMetrics:
+def multi_outline_metrics(
+    actual: Sequence[Outline], estimated: Sequence[Outline], region: Outline | float
+) -> OutlineMetrics:
     """Scores of all tumours together: the union of the estimated outlines against the union of
     the actual ones (either sequence may be empty: a run that finds nothing still scores)."""
     return _score(_union(actual, "actual"), _union(estimated, "estimated"), region)
 
 
-def match_outlines(actual: Sequence, estimated: Sequence) -> list[tuple[int, int]]:
+def match_outlines(
+    actual: Sequence[Outline], estimated: Sequence[Outline]
+) -> list[tuple[int, int]]:
     """Pairs ``(i_actual, j_estimated)`` that maximise the total IoU (Hungarian assignment);
     pairs that do not overlap at all are left unmatched."""
     pa = [as_polygon(o, f"actual[{i}]") for i, o in enumerate(actual)]

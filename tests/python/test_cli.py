@@ -83,3 +83,21 @@ def test_bad_input_is_a_one_line_error(argv, message, capsys):
     assert main([*argv, "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("rmis: error: ") and message in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "line"),
+    [
+        (["localize", "planar", "--paths", "x"], "--paths: invalid int value: 'x'"),
+        (["localize"], "phantom: must be given"),
+        (["localize", "planar", "--bogus"], "--bogus: unrecognized argument"),
+        (["table1", "--seeds"], "--seeds: expected one argument"),
+        (["no-such-command"], "command: invalid choice: 'no-such-command'"),
+    ],
+)
+def test_usage_errors_are_the_same_one_line(argv, line, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rmis: error: {line}") and err.count("\n") == 1

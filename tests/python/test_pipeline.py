@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import inspect
 import json
 import math
 from pathlib import Path
@@ -13,14 +14,19 @@ from shapely.geometry import Polygon
 
 import rmis
 from rmis.metrics import RESULT_KEYS
+from rmis.palpation import EdgePoint, TumourEstimate
 from rmis.pipeline import (
     PAPER_TABLE1,
+    TABLE_METRICS,
     LocalizeOptions,
     Table1Row,
     localize,
+    localize_from,
+    outline_from_edges,
     table1,
     table1_markdown,
 )
+from rmis.pipeline import stages as pipeline_stages
 from rmis.plant.phantom import read_spec
 
 # A small fast phantom (tests/python/data/tiny-disc.yaml), swept faster than the paper's 1 mm/s
@@ -31,7 +37,7 @@ NONE = {**TINY, "name": "no-tumour", "tumours": []}
 FAST = dict(speed=4e-3, travel_speed=20e-3, dwell=2.0)
 IOU_FLOOR = 0.93  # the calibrated edge rule gives 0.96-0.98 here; the midpoint rule 0.85
 
-# result.json, DESIGN.md: these keys, and "surface" saying which surface was used.
+# result.json, docs/architecture.md: these keys, and "surface" saying which surface was used.
 TOP_KEYS = {
     "phantom",
     "paths",
@@ -156,25 +162,64 @@ def test_a_phantom_without_tumour_gives_an_empty_result_not_an_error(tmp_path):
 
 
 def test_a_detection_its_edge_scans_do_not_confirm_is_dropped(run):
-    import time
-
-    from rmis.pipeline import _Acquisition, _localize
-    from rmis.plant.phantom import load_phantom
-
     r, _, _ = run
-    ph = load_phantom(TINY)
-    acq = _Acquisition(r.raster.plan, r.raster, r.force_map, r.search)
     # Nine accepted edges out of eight paths: nothing can be confirmed.
-    strict = LocalizeOptions(min_edges=9, figures=False, **FAST)
-    out = _localize(ph, ph.surface, "ground-truth", acq, 8, 0, strict, None, None, time.time())
+    out = localize_from(r.acquisition, 8, min_edges=9, figures=False)
     assert out.tumours == () and len(out.unconfirmed) == 1
     assert out.unconfirmed[0].source == "force-map" and "confirmed" in out.reason
+    assert "fewer than min_edges=9" in out.reason
     assert out.metrics.sensitivity == 0.0 and out.to_dict()["tumours"] == []
     # Unconfirmed but kept: the force-map outline scores (worse than the edges' outline).
-    kept = LocalizeOptions(min_edges=9, confirm=False, figures=False, **FAST)
-    out = _localize(ph, ph.surface, "ground-truth", acq, 8, 0, kept, None, None, time.time())
+    out = localize_from(r.acquisition, 8, min_edges=9, confirm=False, figures=False)
     (t,) = out.tumours
     assert t.source == "force-map" and 0.5 < out.metrics.iou < r.metrics.iou
+
+
+def _edge(x: float, y: float, accepted: bool = True) -> EdgePoint:
+    return EdgePoint(np.array([x, y, 0.0]), 0, 0.0, 1e-4, "sigmoid", accepted, "")
+
+
+DISC = TumourEstimate(
+    centroid=np.zeros(3),
+    outline=[[4e-3 * math.cos(a), 4e-3 * math.sin(a)] for a in np.linspace(0, 6.2, 40)],
+    sign=1,
+    n_nodes=100,
+    cluster_area=50e-6,
+    peak_force=0.3,
+    contrast=0.05,
+    level=0.28,
+)
+
+
+def test_an_outline_that_cannot_be_splined_says_why_not_fewer_edges():
+    # Five accepted edges, two of them on one ray from the centroid: four distinct angles
+    # after merging, so the spline is drawn.
+    ring = [_edge(4e-3, 0), _edge(0, 4e-3), _edge(-4e-3, 0), _edge(0, -4e-3)]
+    o = outline_from_edges([*ring, _edge(5e-3, 0)], DISC, min_edges=4)
+    assert o.source == "edges" and o.confirmed and o.reason == "" and o.accepted == 5
+    # Four accepted edges (enough for min_edges=4) but only three distinct angles: the spline
+    # fails, and the reason is the spline's, not "fewer than min_edges".
+    o = outline_from_edges([*ring[:3], _edge(5e-3, 0), _edge(0, -4e-3, False)], DISC)
+    assert o.source == "force-map" and not o.confirmed
+    assert (o.accepted, o.total) == (4, 5)
+    assert "distinct angles" in o.reason and "fewer than" not in o.reason
+    np.testing.assert_allclose(o.outline, DISC.outline)  # already counter-clockwise
+    # Too few accepted edges says so.
+    o = outline_from_edges(ring[:3], DISC)
+    assert o.source == "force-map" and "3 accepted edges, fewer than min_edges=4" in o.reason
+
+
+def test_a_failed_spline_is_the_reason_a_run_reports(run, monkeypatch):
+    def fail(*args, **kwargs):
+        raise ValueError("points: the spline through them crosses itself")
+
+    monkeypatch.setattr(pipeline_stages, "spline_outline", fail)
+    r, _, _ = run
+    out = localize_from(r.acquisition, 8, figures=False)
+    (u,) = out.unconfirmed
+    assert out.tumours == () and u.edges_accepted >= 6
+    assert "crosses itself" in u.reason and "crosses itself" in out.reason
+    assert "fewer than" not in out.reason
 
 
 def test_table1_markdown_puts_the_paper_beside_ours():
@@ -190,8 +235,15 @@ def test_table1_markdown_puts_the_paper_beside_ours():
     assert "| planar | 16 | 3 |" in md
     assert "0.950 ± 0.010 [0.948]" in md and "0.980 ± 0.005 [0.983]" in md
     assert "1000 ± 2" in md
-    assert PAPER_TABLE1[("kidney", 16)]["iou"] == 0.883
-    assert PAPER_TABLE1[("curved", 16)]["iou"] == 0.896
+
+
+def test_the_paper_values_are_keyed_as_table1_reads_them():
+    # A misspelt phantom, path count or metric would silently drop the paper's value from
+    # the table (table1 looks them up by these keys).
+    defaults = inspect.signature(table1).parameters
+    for (phantom, n), values in PAPER_TABLE1.items():
+        assert phantom in defaults["phantoms"].default and n in defaults["paths"].default
+        assert values and set(values) <= set(TABLE_METRICS)
 
 
 @pytest.mark.parametrize(
@@ -220,18 +272,11 @@ def test_bad_input_raises_value_error_naming_it(call, match):
 
 
 def test_edge_scans_and_edges_follow_their_options(run):
-    import time
-
-    from rmis.pipeline import _Acquisition, _localize
-    from rmis.plant.phantom import load_phantom
-
     r, _, _ = run
-    ph = load_phantom(TINY)
-    acq = _Acquisition(r.raster.plan, r.raster, r.force_map, r.search)
     assert {p.depth for p in r.edge_scan.plan.paths} == {3e-3}  # the raster's depth
-    opts = LocalizeOptions(edge_depth=2e-3, locate_at="surface", figures=False, **FAST)
-    out = _localize(ph, ph.surface, "ground-truth", acq, 8, 0, opts, None, None, time.time())
+    out = localize_from(r.acquisition, 8, edge_depth=2e-3, locate_at="surface", figures=False)
     assert {p.depth for p in out.edge_scan.plan.paths} == {2e-3}
+    assert out.options.edge_depth == 2e-3 and r.acquisition.options.edge_depth is None
     # On a level plane the surface point is straight above the probe point: same top view.
     for e in out.edges:
         if e.accepted:

@@ -15,7 +15,7 @@ MM = 1e3
 
 
 def plot_force_map(
-    path,
+    path: str | Path,
     grid_x: np.ndarray,
     grid_y: np.ndarray,
     force_map: np.ndarray,

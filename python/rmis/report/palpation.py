@@ -14,19 +14,27 @@ Each writes a PNG and returns its path; nothing is shown on screen (Agg backend)
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.image import AxesImage
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
+from numpy.typing import ArrayLike
+from shapely import union_all
 from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry.base import BaseGeometry
 
-from rmis.metrics import as_polygon
+from rmis.metrics import Outline, OutlineMetrics, as_polygon
+from rmis.palpation import EdgeFit, EdgePoint, ForceMap, SweepPath, SweepPlan, TumourEstimate
 
 __all__ = [
     "plot_edge_profiles",
@@ -35,12 +43,15 @@ __all__ = [
     "plot_tumour_map",
 ]
 
+#: One outline, or a sequence of them.
+Outlines: TypeAlias = Outline | Sequence[Outline]
+
 MM = 1e3
-_TRUTH_STYLE = dict(color="k", lw=1.4, ls="--")
+_TRUTH_STYLE: dict[str, Any] = dict(color="k", lw=1.4, ls="--")
 _ESTIMATE_COLOUR = "tab:red"
 
 
-def _save(fig, path) -> Path:
+def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -48,38 +59,42 @@ def _save(fig, path) -> Path:
     return path
 
 
-def _closed(xy) -> np.ndarray:
+def _closed(xy: ArrayLike) -> np.ndarray:
     a = np.asarray(xy, dtype=float)
     return np.vstack([a, a[:1]]) * MM
 
 
-def _polys(outlines) -> list[Polygon]:
+def _polys(outlines: Outlines | None) -> list[Polygon]:
     """Outlines (polygons or vertex arrays, or one of them) as a list of simple polygons."""
     if outlines is None:
         return []
+    many: Sequence[Outline]
     if isinstance(outlines, Polygon | MultiPolygon) or (
         isinstance(outlines, np.ndarray) and outlines.ndim == 2
     ):
-        outlines = [outlines]
-    out = []
-    for i, o in enumerate(outlines):
+        many = [outlines]
+    else:
+        many = outlines  # type: ignore[assignment]
+    out: list[Polygon] = []
+    for i, o in enumerate(many):
         p = as_polygon(o, f"outlines[{i}]")
         out.extend(p.geoms if isinstance(p, MultiPolygon) else [p])
     return out
 
 
-def _draw_poly(ax, poly: Polygon, **style):
+def _draw_poly(ax: Axes, poly: Polygon, **style: Any) -> None:
     x, y = poly.exterior.xy
     ax.plot(np.asarray(x) * MM, np.asarray(y) * MM, **style)
 
 
-def _fill(ax, geom, **style):
+def _fill(ax: Axes, geom: BaseGeometry, **style: Any) -> None:
     """Fill a shapely (multi)polygon with holes."""
     geoms = geom.geoms if hasattr(geom, "geoms") else [geom]
     for g in geoms:
         if g.is_empty or g.geom_type != "Polygon":
             continue
-        verts, codes = [], []
+        verts: list[np.ndarray] = []
+        codes: list[np.uint8] = []
         for ring in [g.exterior, *g.interiors]:
             xy = np.asarray(ring.coords) * MM
             verts.append(xy)
@@ -87,7 +102,7 @@ def _fill(ax, geom, **style):
         ax.add_patch(PathPatch(MplPath(np.vstack(verts), codes), **style))
 
 
-def _map_axes(ax, fm, cmap="viridis", alpha=1.0):
+def _map_axes(ax: Axes, fm: ForceMap, cmap: str = "viridis", alpha: float = 1.0) -> AxesImage:
     extent = (fm.grid_x[0] * MM, fm.grid_x[-1] * MM, fm.grid_y[0] * MM, fm.grid_y[-1] * MM)
     ax.set_facecolor("0.8")  # nodes without a value (off the footprint or the sweep) show grey
     im = ax.imshow(fm.values, origin="lower", extent=extent, cmap=cmap, alpha=alpha, aspect="equal")
@@ -96,7 +111,13 @@ def _map_axes(ax, fm, cmap="viridis", alpha=1.0):
     return im
 
 
-def plot_tumour_map(path, fm, tumours=(), truth=None, title: str = "Force map") -> Path:
+def plot_tumour_map(
+    path: str | Path,
+    fm: ForceMap,
+    tumours: Iterable[TumourEstimate] = (),
+    truth: Outlines | None = None,
+    title: str = "Force map",
+) -> Path:
     """The force map with each tumour's centroid (cross) and force-map outline (solid), and the
     actual outlines (dashed) if ``truth`` is given. ``tumours``: a ``TumourSearch`` or
     ``TumourEstimate`` sequence."""
@@ -139,11 +160,18 @@ def plot_tumour_map(path, fm, tumours=(), truth=None, title: str = "Force map") 
     return _save(fig, path)
 
 
-def plot_edge_scan_paths(path, fm, paths, tumours=(), edges=(), truth=None) -> Path:
+def plot_edge_scan_paths(
+    path: str | Path,
+    fm: ForceMap,
+    paths: SweepPlan | Iterable[SweepPath],
+    tumours: Iterable[TumourEstimate] = (),
+    edges: Iterable[EdgePoint] = (),
+    truth: Outlines | None = None,
+) -> Path:
     """Edge-scan paths (arrows in execution direction, top view of the surface points) over the
     force map, with the force-map outlines, the edge points (accepted: dots; rejected: crosses)
     and the actual outlines (dashed) if given. ``paths``: a ``SweepPlan`` or paths."""
-    paths = list(getattr(paths, "paths", paths))
+    paths = list(paths.paths if isinstance(paths, SweepPlan) else paths)
     fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=120)
     _map_axes(ax, fm, cmap="Greys_r", alpha=0.85)
     for p in _polys(truth):
@@ -163,7 +191,9 @@ def plot_edge_scan_paths(path, fm, paths, tumours=(), edges=(), truth=None) -> P
         # The execution index at the path's outer end, where the labels have room.
         end = q[int(np.argmax(p.coordinate(p.surface_points[:, :2])))]
         off = 0.9 * np.asarray(p.axis)
-        ax.text(*(end + off), str(p.index), fontsize=7, color="tab:blue", ha="center", va="center")
+        x, y = end + off
+        ax.text(x, y, str(p.index), fontsize=7, color="tab:blue", ha="center", va="center")
+    edges = list(edges)
     ok = [e for e in edges if e.accepted]
     bad = [e for e in edges if not e.accepted and np.isfinite(e.position).all()]
     if ok:
@@ -197,8 +227,19 @@ def plot_edge_scan_paths(path, fm, paths, tumours=(), edges=(), truth=None) -> P
     return _save(fig, path)
 
 
+def _fit(f: EdgeFit | EdgePoint, i: int) -> EdgeFit:
+    fit = f.fit if isinstance(f, EdgePoint) else f
+    if fit is None:
+        raise ValueError(f"fits[{i}]: must be an EdgeFit or an EdgePoint with its fit")
+    return fit
+
+
 def plot_edge_profiles(
-    path, profiles: Sequence, fits: Sequence, ncols: int = 4, labels=None
+    path: str | Path,
+    profiles: Sequence[tuple[ArrayLike, ArrayLike]],
+    fits: Sequence[EdgeFit | EdgePoint],
+    ncols: int = 4,
+    labels: Sequence[str] | None = None,
 ) -> Path:
     """One panel per path: the force samples against the path coordinate, the fitted sigmoid
     (or the smoothed profile) and the edge point; rejected profiles say why.
@@ -207,11 +248,12 @@ def plot_edge_profiles(
     each (an ``EdgePoint``'s ``fit`` is used); ``labels``: a title per panel (default
     "path i").
     """
-    profiles, fits = list(profiles), [getattr(f, "fit", None) or f for f in fits]
-    if len(profiles) != len(fits):
-        raise ValueError(f"fits: need one per profile ({len(profiles)}), got {len(fits)}")
+    profiles = list(profiles)
+    fit_list = [_fit(f, i) for i, f in enumerate(fits)]
+    if len(profiles) != len(fit_list):
+        raise ValueError(f"fits: must be one per profile ({len(profiles)}), got {len(fit_list)}")
     if not profiles:
-        raise ValueError("profiles: nothing to plot")
+        raise ValueError("profiles: must not be empty (nothing to plot)")
     n = len(profiles)
     ncols = max(1, min(int(ncols), n))
     nrows = math.ceil(n / ncols)
@@ -223,7 +265,7 @@ def plot_edge_profiles(
             ax.set_visible(False)
             continue
         lengths, force = (np.asarray(a, dtype=float) for a in profiles[i])
-        fit = fits[i]
+        fit = fit_list[i]
         step = max(1, len(lengths) // 1500)  # a few thousand dots per panel are enough
         ax.plot(lengths[::step] * MM, force[::step], ".", ms=1.2, color="0.55", rasterized=True)
         if fit.curve_l is not None:
@@ -251,14 +293,31 @@ def plot_edge_profiles(
             ax.set_ylabel("F (N)", fontsize=8)
         if i >= n - ncols:
             ax.set_xlabel("$L_p$ (mm)", fontsize=8)
-    method = next((f.method for f in fits), "")
+    method = next((f.method for f in fit_list), "")
     fig.suptitle(f"Edge-scan force profiles ({method})", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
 
+def _edge_points(edges: Sequence[EdgePoint] | ArrayLike | None) -> np.ndarray | None:
+    """The accepted edge points' (x, y) (K, 2); ``None`` when no edges were given."""
+    if edges is None:
+        return None
+    if isinstance(edges, Sequence) and len(edges) and isinstance(edges[0], EdgePoint):
+        ok = [e for e in edges if isinstance(e, EdgePoint) and e.accepted]
+        return np.array([e.position[:2] for e in ok]).reshape(-1, 2)
+    a = np.asarray(edges, dtype=float)
+    return a[:, :2] if a.size else None
+
+
 def plot_outline_comparison(
-    path, actual, estimated, edges=None, centroid=None, metrics=None, title: str = "Outline"
+    path: str | Path,
+    actual: Outlines,
+    estimated: Outlines,
+    edges: Sequence[EdgePoint] | ArrayLike | None = None,
+    centroid: ArrayLike | None = None,
+    metrics: OutlineMetrics | None = None,
+    title: str = "Outline",
 ) -> Path:
     """Estimated (solid) against actual (dashed) outline(s) in the top view, with the false
     positive (estimated only) and false negative (actual only) regions shaded, the edge points
@@ -267,9 +326,7 @@ def plot_outline_comparison(
     act = _polys(actual)
     est = _polys(estimated)
     if not act and not est:
-        raise ValueError("actual: nothing to plot (no actual and no estimated outline)")
-    from shapely import union_all
-
+        raise ValueError("actual: must not be empty when estimated is (nothing to plot)")
     ua, ue = union_all(act) if act else Polygon(), union_all(est) if est else Polygon()
     fig, ax = plt.subplots(figsize=(6.6, 5.0), dpi=120)
     _fill(ax, ue.difference(ua), facecolor="tab:orange", alpha=0.45, lw=0)
@@ -279,11 +336,8 @@ def plot_outline_comparison(
         _draw_poly(ax, p, **_TRUTH_STYLE)
     for p in est:
         _draw_poly(ax, p, color=_ESTIMATE_COLOUR, lw=1.6)
-    if edges is not None and len(edges):
-        if hasattr(edges[0], "position"):
-            pts = np.array([e.position[:2] for e in edges if e.accepted])
-        else:
-            pts = np.asarray(edges, dtype=float)[:, :2]
+    pts = _edge_points(edges)
+    if pts is not None:
         if len(pts):
             ax.plot(pts[:, 0] * MM, pts[:, 1] * MM, "o", color="k", ms=4, mfc="w")
     if centroid is not None:
@@ -295,7 +349,7 @@ def plot_outline_comparison(
         plt.Rectangle((0, 0), 1, 1, fc="tab:orange", alpha=0.45, label="false positive"),
         plt.Rectangle((0, 0), 1, 1, fc="tab:purple", alpha=0.45, label="false negative"),
     ]
-    if edges is not None and len(edges):
+    if pts is not None:
         handles.append(
             plt.Line2D([], [], color="k", marker="o", mfc="w", ls="", label="edge points")
         )

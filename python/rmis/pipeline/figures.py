@@ -9,7 +9,8 @@
   regions and the overall metrics (Fig. 7(a-4)).
 
 The edge figures are left out when no tumour was found (nothing was scanned), the outline figure
-when there is neither an actual nor an estimated outline.
+when there is neither an actual nor an estimated outline. The drawing is ``rmis.report``'s; this
+module only picks what a localisation run shows.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from rmis.report.palpation import (
     plot_tumour_map,
 )
 
+from .results import LocalizeResult
+
 __all__ = ["FIGURES", "write_figures"]
 
 #: File names by key of :func:`write_figures`' result.
@@ -34,9 +37,9 @@ FIGURES = {
 }
 
 
-def write_figures(out_dir, result) -> dict[str, Path]:
-    """Write the figures of a :class:`rmis.pipeline.LocalizeResult` into ``out_dir``; returns
-    ``{key: path}`` for those written (keys of :data:`FIGURES`)."""
+def write_figures(out_dir: str | Path, result: LocalizeResult) -> dict[str, Path]:
+    """Write the figures of ``result`` into ``out_dir``; returns ``{key: path}`` for those
+    written (keys of :data:`FIGURES`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     truth = list(result.actual_outlines) or None
@@ -45,19 +48,19 @@ def write_figures(out_dir, result) -> dict[str, Path]:
     files["force_map"] = plot_tumour_map(
         out / FIGURES["force_map"], result.force_map, result.search, truth=truth, title=title
     )
-    if result.edge_scan is not None and len(result.edges):
-        plan = result.edge_scan.plan
+    scans = result.edge_scans
+    if scans is not None and len(scans.edges):
         files["edge_scan_paths"] = plot_edge_scan_paths(
             out / FIGURES["edge_scan_paths"],
             result.force_map,
-            plan,
+            scans.plan,
             result.search,
-            result.edges,
+            scans.edges,
             truth=truth,
         )
-        labels = [f"T{p.tumour} path {p.index}" for p in plan.paths]
+        labels = [f"T{p.tumour} path {p.index}" for p in scans.plan.paths]
         files["edge_profiles"] = plot_edge_profiles(
-            out / FIGURES["edge_profiles"], result.profiles, result.edges, labels=labels
+            out / FIGURES["edge_profiles"], scans.profiles, scans.edges, labels=labels
         )
     estimated = [t.outline for t in result.tumours]
     if truth or estimated:

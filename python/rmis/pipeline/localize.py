@@ -1,0 +1,187 @@
+"""``rmis localize``: :func:`localize` = :func:`acquire` then :func:`localize_from`."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Polygon
+
+import rmis
+from rmis._validate import integer
+from rmis.metrics import OutlineMetrics, match_outlines, multi_outline_metrics, outline_metrics
+from rmis.palpation import TumourEstimate
+from rmis.plant import Surface
+
+from .options import Progress, report_progress
+from .results import LocalizedTumour, LocalizeResult
+from .stages import Acquisition, PhantomLike, TumourOutline, acquire, scan_edges
+
+__all__ = ["localize", "localize_from"]
+
+
+def _centroid3(surface: Surface, poly: Polygon) -> np.ndarray:
+    c = poly.centroid
+    h, _ = surface.height_normal(np.array([[c.x, c.y]]))
+    return np.array([c.x, c.y, float(h[0])])
+
+
+def _score(
+    actual: Sequence[Polygon], estimated: Sequence[np.ndarray], region: Polygon
+) -> tuple[OutlineMetrics, list[tuple[OutlineMetrics | None, int]]]:
+    """Overall metrics (unions) and, per estimated outline, (metrics or None, actual index)."""
+    overall = multi_outline_metrics(actual, estimated, region)
+    pairs = {j: i for i, j in match_outlines(actual, estimated)} if actual and estimated else {}
+    per: list[tuple[OutlineMetrics | None, int]] = []
+    for j, o in enumerate(estimated):
+        if j in pairs:
+            per.append((outline_metrics(actual[pairs[j]], o, region), pairs[j]))
+        else:
+            per.append((None, -1))
+    return overall, per
+
+
+def _tumour(
+    surface: Surface,
+    t: TumourEstimate,
+    o: TumourOutline,
+    metrics: OutlineMetrics | None,
+    actual_index: int,
+) -> LocalizedTumour:
+    return LocalizedTumour(
+        centroid=_centroid3(surface, Polygon(o.outline)),
+        outline=o.outline,
+        metrics=metrics,
+        sign=int(t.sign),
+        mode=np.asarray(t.centroid),
+        force_map_outline=np.asarray(t.outline),
+        edges_accepted=o.accepted,
+        edges_total=o.total,
+        source=o.source,
+        actual_index=actual_index,
+        reason=o.reason,
+    )
+
+
+def localize_from(
+    acquisition: Acquisition,
+    n_paths: int = 16,
+    out_dir: str | Path | None = None,
+    progress: Progress | None = None,
+    **options: Any,
+) -> LocalizeResult:
+    """The rest of :func:`localize` on an :class:`Acquisition`: edge scans (if anything was
+    detected), outlines, confirmation, scores against the phantom's ground truth, and with
+    ``out_dir`` the figures and ``result.json``. ``options`` override the acquisition's
+    :class:`LocalizeOptions` for these stages (``min_edges``, ``confirm``, ``figures`` …).
+
+    ``wall_time_s`` counts the acquisition's time too: the result reads as one whole run.
+    """
+    t0 = time.perf_counter()
+    n_paths = integer(n_paths, "n_paths", 3)
+    opts = acquisition.options.replace(**options)
+    surface = acquisition.surface
+    actual = tuple(acquisition.phantom.outlines())
+    search = acquisition.search
+    robot_time = acquisition.execution.duration
+    length = acquisition.plan.sweep_length
+    scans = None
+    outlines: tuple[TumourOutline, ...] = ()
+    if len(search):
+        scans = scan_edges(acquisition, n_paths, progress, **options)
+        outlines = scans.outlines
+        robot_time += scans.execution.duration
+        length += scans.plan.sweep_length
+    report_progress(progress, "metrics", 0.0)
+    # A detection that its edge scans do not confirm is dropped, unless confirm=False keeps it
+    # with its force-map outline.
+    keep = [not opts.confirm or o.confirmed for o in outlines]
+    unconfirmed = [
+        _tumour(surface, t, o, None, -1)
+        for t, o, k in zip(search, outlines, keep, strict=True)
+        if not k
+    ]
+    found = [(t, o) for t, o, k in zip(search, outlines, keep, strict=True) if k]
+    overall, per = _score(actual, [o.outline for _, o in found], surface.footprint)
+    tumours = [_tumour(surface, t, o, m, ai) for (t, o), (m, ai) in zip(found, per, strict=True)]
+    reason = search.reason
+    if len(search) and not tumours:
+        why = "; ".join(f"detection {i}: {o.reason}" for i, o in enumerate(outlines))
+        reason = (
+            f"none of the {len(search)} force-map detection(s) was confirmed by its edge "
+            f"scans ({why})"
+        )
+    report_progress(progress, "metrics", 1.0)
+    result = LocalizeResult(
+        phantom=acquisition.phantom.name,
+        paths=n_paths,
+        seed=acquisition.seed,
+        surface=acquisition.surface_name,
+        metrics=overall,
+        tumours=tuple(tumours),
+        surface_rmse_mm=0.0,
+        palpation_path_length_m=float(length),
+        robot_time_s=float(robot_time),
+        wall_time_s=0.0,
+        version=rmis.__version__,
+        options=opts,
+        acquisition=acquisition,
+        edge_scans=scans,
+        reason=reason,
+        unconfirmed=tuple(unconfirmed),
+        actual_outlines=actual,
+    )
+    files: dict[str, Path] = {}
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if opts.figures:
+            # matplotlib takes about a second to import: only runs that draw pay for it
+            # (table1's runs draw nothing by default).
+            from .figures import write_figures
+
+            report_progress(progress, "figures", 0.0)
+            files.update(write_figures(out, result))
+            report_progress(progress, "figures", 1.0)
+    wall = acquisition.wall_time_s + time.perf_counter() - t0
+    result = replace(result, wall_time_s=wall, files=files)
+    if out_dir is not None:
+        path = Path(out_dir) / "result.json"
+        path.write_text(result.to_json() + "\n")
+        files["result"] = path
+    return result
+
+
+def localize(
+    phantom: PhantomLike,
+    n_paths: int = 16,
+    seed: int = 0,
+    surface: str = "ground-truth",
+    out_dir: str | Path | None = None,
+    progress: Progress | None = None,
+    **options: Any,
+) -> LocalizeResult:
+    """Localise the tumours of ``phantom`` by sweeping palpation on the plant (``rmis localize``).
+
+    Parameters
+    ----------
+    phantom : a built-in name (``planar``, ``curved``, ``kidney``), a spec file, a spec dict or
+        a :class:`~rmis.plant.phantom.Phantom`.
+    n_paths : edge-scan paths per tumour (>= 3).
+    seed : seeds the plants' sensors (noise and drift): same seed, same numbers.
+    surface : ``"ground-truth"`` (the phantom's surface) or ``"reconstructed"`` (not available
+        yet: ``ValueError``).
+    out_dir : if given, ``out_dir/result.json`` and the figures are written there.
+    progress : ``progress(stage, fraction)`` after each step of each stage.
+    options : any field of :class:`LocalizeOptions` (unknown names raise ``ValueError``).
+
+    A phantom without a (detectable) tumour gives an empty ``tumours`` tuple and metrics that say
+    so (sensitivity and IoU ``None`` in JSON when there is nothing to find), not an error.
+    """
+    n_paths = integer(n_paths, "n_paths", 3)  # before the raster, which takes minutes
+    acq = acquire(phantom, seed, surface, progress, **options)
+    return localize_from(acq, n_paths, out_dir, progress)

@@ -1,0 +1,130 @@
+"""What :func:`rmis.pipeline.localize` returns; ``LocalizeResult.to_dict()`` is ``result.json``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from rmis.metrics import OutlineMetrics
+from rmis.palpation import EdgePoint, ForceMap, TumourSearch
+from rmis.palpation.execute import Execution
+
+from .options import LocalizeOptions
+from .stages import Acquisition, EdgeScans
+
+__all__ = ["LocalizeResult", "LocalizedTumour"]
+
+
+@dataclass(frozen=True, eq=False)
+class LocalizedTumour:
+    """One tumour as ``localize`` reports it (phantom frame, m).
+
+    ``centroid`` (3,): the area centroid of the estimated outline, z on the surface there.
+    ``outline`` (M, 2): the estimated outline, counter-clockwise, not closed. ``metrics``: its
+    scores against the actual tumour it matches (``None`` when it matches none: a false
+    detection). ``mode``: the FM-2 mean-shift centroid; ``force_map_outline`` the FM-2 outline.
+    ``edges_accepted``/``edges_total``: edge points used / edge-scan paths across it.
+    ``source``: ``"edges"`` (the TL-2 spline) or ``"force-map"`` (the FM-2 outline, with
+    ``confirm=False`` or for an unconfirmed detection), and then ``reason`` says why: fewer
+    than ``min_edges`` accepted edges, or the spline through them could not be drawn.
+    ``actual_index``: the matched ground-truth tumour (-1 for none).
+    """
+
+    centroid: np.ndarray
+    outline: np.ndarray
+    metrics: OutlineMetrics | None
+    sign: int
+    mode: np.ndarray
+    force_map_outline: np.ndarray
+    edges_accepted: int
+    edges_total: int
+    source: str
+    actual_index: int
+    reason: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "centroid": [float(v) for v in self.centroid],
+            "outline": [[float(x), float(y)] for x, y in self.outline],
+            "metrics": None if self.metrics is None else self.metrics.to_dict(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class LocalizeResult:
+    """What :func:`localize` found; :meth:`to_dict` is ``result.json`` (docs/architecture.md).
+
+    Beyond the JSON: the stages' values (``acquisition``, ``edge_scans``, and from them
+    ``force_map``, ``search``, ``raster``, ``edge_scan``, ``edges``, ``profiles``),
+    ``unconfirmed`` (FM-2 detections that their edge scans did not confirm, dropped from
+    ``tumours``), ``options``, the written ``files`` and ``reason`` (why no tumour was found,
+    else empty).
+    """
+
+    phantom: str
+    paths: int
+    seed: int
+    surface: str
+    metrics: OutlineMetrics
+    tumours: tuple[LocalizedTumour, ...]
+    surface_rmse_mm: float
+    palpation_path_length_m: float
+    robot_time_s: float
+    wall_time_s: float
+    version: str
+    options: LocalizeOptions
+    acquisition: Acquisition
+    edge_scans: EdgeScans | None = None
+    reason: str = ""
+    unconfirmed: tuple[LocalizedTumour, ...] = ()
+    actual_outlines: tuple[Polygon, ...] = ()
+    files: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def force_map(self) -> ForceMap:
+        return self.acquisition.force_map
+
+    @property
+    def search(self) -> TumourSearch:
+        return self.acquisition.search
+
+    @property
+    def raster(self) -> Execution:
+        """The raster sweep's execution (its plan is ``raster.plan``)."""
+        return self.acquisition.execution
+
+    @property
+    def edge_scan(self) -> Execution | None:
+        """The edge scans' execution; ``None`` when nothing was detected to scan."""
+        return None if self.edge_scans is None else self.edge_scans.execution
+
+    @property
+    def edges(self) -> tuple[EdgePoint, ...]:
+        return () if self.edge_scans is None else self.edge_scans.edges
+
+    @property
+    def profiles(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        return () if self.edge_scans is None else self.edge_scans.profiles
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "phantom": self.phantom,
+            "paths": int(self.paths),
+            "seed": int(self.seed),
+            "metrics": self.metrics.to_dict(),
+            "tumours": [t.to_dict() for t in self.tumours],
+            "surface_rmse_mm": float(self.surface_rmse_mm),
+            "palpation_path_length_m": float(self.palpation_path_length_m),
+            "robot_time_s": float(self.robot_time_s),
+            "wall_time_s": float(self.wall_time_s),
+            "version": self.version,
+            "surface": self.surface,
+        }
+
+    def to_json(self, indent: int | None = 2) -> str:
+        return json.dumps(self.to_dict(), indent=indent)

@@ -1,0 +1,239 @@
+"""``rmis table1``: the seed paper's Table I, our runs beside its numbers."""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rmis._validate import integer
+from rmis.metrics import RESULT_KEYS
+from rmis.plant import load_phantom
+
+from .localize import localize_from
+from .options import LocalizeOptions, Progress, report_progress
+from .stages import PhantomLike, acquire
+
+__all__ = [
+    "DIGITS",
+    "HEADERS",
+    "PAPER_TABLE1",
+    "TABLE_METRICS",
+    "Table1Result",
+    "Table1Row",
+    "format_number",
+    "table1",
+    "table1_csv",
+    "table1_markdown",
+]
+
+#: The seed paper's Table I as we have it: IoU at 16 paths for the three phantoms, and the full
+#: planar 16-path row. Entries we do not have are absent (``None`` in the tables).
+PAPER_TABLE1: dict[tuple[str, int], dict[str, float]] = {
+    ("planar", 16): {
+        "sensitivity": 0.983,
+        "specificity": 0.995,
+        "iou": 0.948,
+        "error_region_mm2": 9.0,
+        "error_percent": 5.3,
+    },
+    ("curved", 16): {"iou": 0.896},
+    ("kidney", 16): {"iou": 0.883},
+}
+
+#: The metric columns: ``result.json``'s ``metrics`` keys, in order.
+TABLE_METRICS = RESULT_KEYS
+_TABLE_EXTRA = ("robot_time_s", "palpation_path_length_m", "wall_time_s")
+
+#: Decimals and column header of every column, shared by the tables and ``rmis localize``.
+DIGITS = {
+    "sensitivity": 3,
+    "specificity": 3,
+    "iou": 3,
+    "error_region_mm2": 1,
+    "error_percent": 1,
+    "hausdorff_mm": 2,
+    "robot_time_s": 0,
+    "palpation_path_length_m": 2,
+    "wall_time_s": 0,
+}
+HEADERS = {
+    "sensitivity": "sensitivity",
+    "specificity": "specificity",
+    "iou": "IoU",
+    "error_region_mm2": "error (mm²)",
+    "error_percent": "error (%)",
+    "hausdorff_mm": "Hausdorff (mm)",
+    "robot_time_s": "robot time (s)",
+    "palpation_path_length_m": "swept (m)",
+    "wall_time_s": "wall (s)",
+}
+
+
+def format_number(value: float | None, digits: int) -> str:
+    """``value`` with ``digits`` decimals; ``"—"`` for a missing or non-finite one."""
+    if value is None or not math.isfinite(value):
+        return "—"
+    return f"{value:.{digits}f}"
+
+
+@dataclass(frozen=True)
+class Table1Row:
+    """One phantom × paths row: mean and sample std (ddof 1; 0 for one seed) over the seeds of
+    each metric and of the robot time, swept length and wall time, and the paper's values."""
+
+    phantom: str
+    paths: int
+    seeds: tuple[int, ...]
+    mean: dict[str, float]
+    std: dict[str, float]
+    paper: dict[str, float]
+
+    def cell(self, key: str, digits: int = 3) -> str:
+        m, s = self.mean.get(key), self.std.get(key)
+        if m is None or not math.isfinite(m):
+            return "—"
+        return f"{m:.{digits}f} ± {s:.{digits}f}"
+
+
+@dataclass(frozen=True, eq=False)
+class Table1Result:
+    """:func:`table1`'s rows, every run's ``result.json`` object, and the files written."""
+
+    rows: tuple[Table1Row, ...]
+    runs: tuple[dict[str, Any], ...]
+    csv_path: Path | None
+    markdown_path: Path | None
+    wall_time_s: float
+
+    def to_markdown(self) -> str:
+        return table1_markdown(self.rows)
+
+
+def _stats(values: Sequence[float | None]) -> tuple[float, float]:
+    v = np.array([np.nan if x is None else x for x in values], dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return math.nan, math.nan
+    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
+
+
+def table1_markdown(rows: Sequence[Table1Row]) -> str:
+    """The table in Markdown: ours (mean ± std over seeds) with the paper's value in brackets."""
+    keys = TABLE_METRICS + _TABLE_EXTRA
+    head = "| phantom | paths | seeds | " + " | ".join(HEADERS[k] for k in keys) + " |"
+    lines = [head, "|" + "---|" * (3 + len(keys))]
+    for r in rows:
+        cells = []
+        for k in keys:
+            c = r.cell(k, DIGITS[k])
+            if k in r.paper:
+                c += f" [{r.paper[k]:.{DIGITS[k]}f}]"
+            cells.append(c)
+        lines.append(f"| {r.phantom} | {r.paths} | {len(r.seeds)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("Ours: mean ± std over the seeds; [paper]: the seed paper's Table I value.")
+    return "\n".join(lines) + "\n"
+
+
+def table1_csv(rows: Sequence[Table1Row], path: str | Path) -> Path:
+    """One row per phantom × paths: ``<metric>_mean``, ``<metric>_std``, ``<metric>_paper``."""
+    path = Path(path)
+    keys = TABLE_METRICS + _TABLE_EXTRA
+    header = ["phantom", "paths", "seeds"]
+    for k in keys:
+        header += [f"{k}_mean", f"{k}_std", f"{k}_paper"]
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            line: list[Any] = [r.phantom, r.paths, " ".join(map(str, r.seeds))]
+            for k in keys:
+                m, s, p = r.mean.get(k), r.std.get(k), r.paper.get(k)
+                line += [
+                    "" if m is None or not math.isfinite(m) else repr(m),
+                    "" if s is None or not math.isfinite(s) else repr(s),
+                    "" if p is None else repr(p),
+                ]
+            w.writerow(line)
+    return path
+
+
+def _row(name: str, n: int, runs: Sequence[dict[str, Any]]) -> Table1Row:
+    mean, std = {}, {}
+    for k in TABLE_METRICS:
+        mean[k], std[k] = _stats([r["metrics"][k] for r in runs])
+    for k in _TABLE_EXTRA:
+        mean[k], std[k] = _stats([r[k] for r in runs])
+    return Table1Row(
+        phantom=name,
+        paths=n,
+        seeds=tuple(r["seed"] for r in runs),
+        mean=mean,
+        std=std,
+        paper=dict(PAPER_TABLE1.get((name, n), {})),
+    )
+
+
+def table1(
+    seeds: int = 3,
+    out_dir: str | Path | None = "out/table1",
+    paths: Sequence[int] = (8, 16),
+    phantoms: Sequence[PhantomLike] = ("planar", "curved", "kidney"),
+    progress: Progress | None = None,
+    **options: Any,
+) -> Table1Result:
+    """Reproduce the seed paper's Table I (``rmis table1``): every phantom × path count over
+    seeds 0 … ``seeds`` − 1, mean ± std beside the paper's numbers.
+
+    Each run is exactly ``localize(phantom, n, seed, **options)`` (the raster of a phantom and
+    seed does not depend on ``n``, so it is acquired once and shared by the path counts).
+    ``out_dir`` gets ``table1.csv``, ``table1.md`` and each run's ``<phantom>-<n>paths-seed<s>/
+    result.json`` (figures only with ``figures=True`` in ``options``); ``None`` writes nothing.
+    """
+    t0 = time.perf_counter()
+    seeds = integer(seeds, "seeds", 1)
+    counts = tuple(integer(n, "paths", 3) for n in paths)
+    if not counts:
+        raise ValueError("paths: must hold at least one path count")
+    phantoms = tuple(phantoms)
+    if not phantoms:
+        raise ValueError("phantoms: must hold at least one phantom")
+    opts = LocalizeOptions.from_kwargs({"figures": False, **options})
+    # Bad names fail before any sweep.
+    loaded = [load_phantom(p, name=f"phantoms[{i}]") for i, p in enumerate(phantoms)]
+    out = None if out_dir is None else Path(out_dir)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    runs: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    total = len(loaded) * seeds
+    done = 0
+    for ph in loaded:
+        for s in range(seeds):
+            sub = None
+            if progress is not None:
+
+                def sub(stage: str, f: float, _label: str = f"{ph.name} seed {s}") -> None:
+                    report_progress(progress, f"{_label}: {stage}", f)
+
+            acq = acquire(ph, s, "ground-truth", sub, **opts.to_dict())
+            for n in counts:
+                run_dir = None if out is None else out / f"{ph.name}-{n}paths-seed{s}"
+                r = localize_from(acq, n, run_dir, sub)
+                runs.setdefault((ph.name, n), []).append(r.to_dict())
+            done += 1
+            report_progress(progress, "table1", done / total)
+    rows = tuple(_row(ph.name, n, runs[(ph.name, n)]) for ph in loaded for n in counts)
+    csv_path = md_path = None
+    if out is not None:
+        csv_path = table1_csv(rows, out / "table1.csv")
+        md_path = out / "table1.md"
+        md_path.write_text(table1_markdown(rows))
+    all_runs = tuple(r for rs in runs.values() for r in rs)
+    return Table1Result(rows, all_runs, csv_path, md_path, time.perf_counter() - t0)
