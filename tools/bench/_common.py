@@ -6,7 +6,8 @@ import argparse
 import json
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 
 def median_time(fn: Callable[[], object], repeats: int = 5) -> tuple[float, object]:
@@ -20,7 +21,7 @@ def median_time(fn: Callable[[], object], repeats: int = 5) -> tuple[float, obje
     return statistics.median(times), result
 
 
-def row(kernel: str, rmis_s: float, peer: str, peer_s: float, **extra) -> dict:
+def row(kernel: str, rmis_s: float, peer: str, peer_s: float, **extra: Any) -> dict[str, Any]:
     """One benchmark row; ``ratio`` is how many times faster rmis is than its peer."""
     return {
         "kernel": kernel,
@@ -32,7 +33,7 @@ def row(kernel: str, rmis_s: float, peer: str, peer_s: float, **extra) -> dict:
     }
 
 
-def print_rows(rows: list[dict], json_out: bool) -> None:
+def print_rows(rows: list[dict[str, Any]], json_out: bool) -> None:
     if json_out:
         print(json.dumps(rows, indent=2))
         return
@@ -49,7 +50,7 @@ def print_rows(rows: list[dict], json_out: bool) -> None:
         )
 
 
-def parse_args(argv, description: str) -> argparse.Namespace:
+def parse_args(argv: Sequence[str] | None, description: str) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--repeats", type=int, default=5, help="timed runs per case (median)")

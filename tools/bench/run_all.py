@@ -5,13 +5,14 @@ from __future__ import annotations
 import importlib
 import pathlib
 import sys
+from collections.abc import Sequence
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 BENCHES = ["bench_interpolation", "bench_mean_shift", "bench_plant", "bench_controller"]
 
 
-def main(argv=None) -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     json_out = "--json" in (argv if argv is not None else sys.argv[1:])
     for name in BENCHES:
         module = importlib.import_module(name)

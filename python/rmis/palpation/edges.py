@@ -37,19 +37,23 @@ Quality test, shared (a profile failing any is rejected, with the reason):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import ndimage
 from scipy.optimize import least_squares
 
-from ._checks import choice, finite_array, frozen, non_negative, number, positive
+from rmis._validate import choice, finite_array, frozen, non_negative, number, positive
 
 __all__ = [
     "EDGE_LOCATIONS",
     "EDGE_METHODS",
     "EdgeFit",
     "EdgePoint",
+    "EdgeScanPath",
     "detect_edge",
     "locate_edges",
     "logistic4",
@@ -100,7 +104,7 @@ class EdgeFit:
     curve_l: np.ndarray | None = None
     curve_f: np.ndarray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("curve_l", "curve_f"):
             v = getattr(self, name)
             if v is not None:
@@ -126,20 +130,32 @@ class EdgePoint:
     reason: str
     fit: EdgeFit | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "position", frozen(np.asarray(self.position, float)))
+
+
+class EdgeScanPath(Protocol):
+    """What :func:`locate_edges` reads of a path (``rmis.palpation.SweepPath`` has it)."""
+
+    @property
+    def index(self) -> int: ...
+    @property
+    def points(self) -> np.ndarray: ...
+    @property
+    def surface_points(self) -> np.ndarray: ...
+    def coordinate(self, xy: ArrayLike) -> np.ndarray: ...
 
 
 # ============================================================================ helpers
 
 
-def logistic4(length, c: float, a: float, m: float, w: float) -> np.ndarray:
+def logistic4(length: ArrayLike, c: float, a: float, m: float, w: float) -> np.ndarray:
     """The four-parameter logistic c + a / (1 + exp(−(L − m) / w))."""
     z = (np.asarray(length, dtype=float) - m) / w
     return c + a * _expit(z)
 
 
-def _expit(z):
+def _expit(z: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * z))  # overflow-free logistic
 
 
@@ -158,7 +174,14 @@ def _ends(f: np.ndarray) -> tuple[float, float]:
     return float(np.median(f[:n])), float(np.median(f[-n:]))
 
 
-def _reject(method, reason, sign=0, amplitude=math.nan, noise=math.nan, **kw) -> EdgeFit:
+def _reject(
+    method: str,
+    reason: str,
+    sign: int = 0,
+    amplitude: float = math.nan,
+    noise: float = math.nan,
+    **kw: Any,
+) -> EdgeFit:
     return EdgeFit(
         length=kw.pop("length", math.nan),
         sigma=kw.pop("sigma", math.nan),
@@ -175,7 +198,17 @@ def _reject(method, reason, sign=0, amplitude=math.nan, noise=math.nan, **kw) ->
 # ============================================================================ detectors
 
 
-def _sigmoid(L, F, noise, *, loss, min_snr, min_r2, max_sigma, fraction) -> EdgeFit:
+def _sigmoid(
+    L: np.ndarray,
+    F: np.ndarray,
+    noise: float,
+    *,
+    loss: str,
+    min_snr: float,
+    min_r2: float,
+    max_sigma: float,
+    fraction: float,
+) -> EdgeFit:
     lo_end, hi_end = _ends(F)
     a0 = hi_end - lo_end
     span = float(L[-1] - L[0])
@@ -192,10 +225,10 @@ def _sigmoid(L, F, noise, *, loss, min_snr, min_r2, max_sigma, fraction) -> Edge
     x0 = np.array([lo_end, a0, np.clip(m0, L[0], L[-1]), w0])
     scale = max(noise, 1e-12 * max(1.0, float(np.abs(F).max())))
 
-    def resid(p):
+    def resid(p: np.ndarray) -> np.ndarray:
         return logistic4(L, *p) - F
 
-    def jac(p):
+    def jac(p: np.ndarray) -> np.ndarray:
         _c, a, m, w = p
         s = _expit((L - m) / w)
         ds = s * (1 - s)
@@ -238,7 +271,7 @@ def _sigmoid(L, F, noise, *, loss, min_snr, min_r2, max_sigma, fraction) -> Edge
     except np.linalg.LinAlgError:
         sigma_m = math.inf
     curve_l = np.linspace(L[0], L[-1], 200)
-    out = dict(
+    out: dict[str, Any] = dict(
         length=edge,
         sigma=sigma_m,
         sign=sign,
@@ -277,7 +310,9 @@ def _smooth_running(F: np.ndarray) -> np.ndarray:
     return ndimage.median_filter(F, size=size, mode="nearest")
 
 
-def _resample(L, F, smoothing):
+def _resample(
+    L: np.ndarray, F: np.ndarray, smoothing: float
+) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Bin means on a uniform grid of pitch ≤ smoothing / 5 (and no finer than the samples),
     empty bins filled linearly; returns (grid, values, noise of one bin mean per unit σ)."""
     span = L[-1] - L[0]
@@ -314,7 +349,16 @@ def _kernel_norms(sigma_bins: float, n: int) -> tuple[float, float]:
     return float(np.linalg.norm(k1)), float(np.linalg.norm(k2))
 
 
-def _smoothed(method, L, F, noise, *, smoothing, min_snr, max_sigma) -> EdgeFit:
+def _smoothed(
+    method: str,
+    L: np.ndarray,
+    F: np.ndarray,
+    noise: float,
+    *,
+    smoothing: float,
+    min_snr: float,
+    max_sigma: float,
+) -> EdgeFit:
     grid, vals, per_bin, dx = _resample(L, F, smoothing)
     sb = smoothing / dx
     g0 = ndimage.gaussian_filter1d(vals, sb, order=0, mode="nearest")
@@ -326,7 +370,9 @@ def _smoothed(method, L, F, noise, *, smoothing, min_snr, max_sigma) -> EdgeFit:
     noise_g2 = sigma_bin * norm2 / dx**2
     lo_end, hi_end = _ends(F)
     amp = hi_end - lo_end
-    base = dict(sign=int(np.sign(amp)), amplitude=amp, noise=noise, curve_l=grid, curve_f=g0)
+    base: dict[str, Any] = dict(
+        sign=int(np.sign(amp)), amplitude=amp, noise=noise, curve_l=grid, curve_f=g0
+    )
     if abs(amp) < min_snr * noise or amp == 0:
         return _reject(
             method, f"step {abs(amp):.3g} N below {min_snr:g} × the noise ({noise:.3g} N)", **base
@@ -389,8 +435,8 @@ def _smoothed(method, L, F, noise, *, smoothing, min_snr, max_sigma) -> EdgeFit:
 
 
 def detect_edge(
-    lengths,
-    force,
+    lengths: ArrayLike,
+    force: ArrayLike,
     method: str = "sigmoid",
     *,
     smoothing: float = 0.5e-3,
@@ -417,7 +463,7 @@ def detect_edge(
     loss = choice(loss, "loss", ROBUST_LOSSES)
     smoothing = positive(smoothing, "smoothing")
     min_snr = non_negative(min_snr, "min_snr")
-    min_r2 = float(min_r2)
+    min_r2 = number(min_r2, "min_r2")
     max_sigma = positive(max_sigma, "max_sigma")
     edge_fraction = number(edge_fraction, "edge_fraction")
     if not 0 < edge_fraction < 1:
@@ -448,11 +494,15 @@ def detect_edge(
 
 
 def locate_edges(
-    paths, profiles, method: str = "sigmoid", at: str = "probe", **options
+    paths: Iterable[EdgeScanPath],
+    profiles: Iterable[tuple[ArrayLike, ArrayLike]],
+    method: str = "sigmoid",
+    at: str = "probe",
+    **options: Any,
 ) -> tuple[EdgePoint, ...]:
     """Edge points of edge-scan paths.
 
-    ``paths``: :class:`rmis.palpation.paths.SweepPath` objects (or anything with ``index``,
+    ``paths``: :class:`rmis.palpation.SweepPath` objects (or anything with ``index``,
     ``points``, ``surface_points`` and ``coordinate``); ``profiles``: one ``(lengths, force)``
     pair per path, lengths in the path's coordinate (see ``SweepPath.coordinate_of``).
     ``at``: ``"probe"`` places each edge at the path's probe point (the ball's lowest point,
@@ -464,14 +514,15 @@ def locate_edges(
     reason says why): the caller keeps ``[e for e in edges if e.accepted]``.
     """
     at = choice(at, "at", EDGE_LOCATIONS)
-    paths = list(paths)
-    profiles = list(profiles)
-    if len(paths) != len(profiles):
+    path_list = list(paths)
+    profile_list = list(profiles)
+    if len(path_list) != len(profile_list):
         raise ValueError(
-            f"profiles: need one (lengths, force) pair per path ({len(paths)}), got {len(profiles)}"
+            f"profiles: need one (lengths, force) pair per path ({len(path_list)}), "
+            f"got {len(profile_list)}"
         )
     out = []
-    for path, prof in zip(paths, profiles, strict=True):
+    for path, prof in zip(path_list, profile_list, strict=True):
         try:
             lengths, force = prof
         except (TypeError, ValueError):

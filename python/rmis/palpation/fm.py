@@ -13,13 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
-from shapely.geometry import Polygon
+from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 
+from rmis._validate import choice, finite_array, frozen, non_negative, positive
 from rmis.metrics import as_polygon
 
-from ._checks import choice, finite_array, frozen, non_negative, positive
 from .forcemap import INTERPOLATION_METHODS, default_mls_radius, interpolate_force_map
 
 __all__ = ["GAP_FACTOR", "ForceMap", "build_force_map"]
@@ -58,9 +59,9 @@ class ForceMap:
     force: np.ndarray | None = None
     heights: np.ndarray | None = None
     wrench: np.ndarray | None = None
-    footprint: Polygon | None = None
+    footprint: Polygon | MultiPolygon | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         gx = finite_array(self.grid_x, "grid_x", (None,))
         gy = finite_array(self.grid_y, "grid_y", (None,))
         if len(gx) < 2 or len(gy) < 2 or np.any(np.diff(gx) <= 0) or np.any(np.diff(gy) <= 0):
@@ -98,12 +99,14 @@ class ForceMap:
     # ----------------------------------------------------------------- summaries
     @property
     def shape(self) -> tuple[int, int]:
-        return self.values.shape
+        ny, nx = self.values.shape
+        return ny, nx
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
         """``(xmin, xmax, ymin, ymax)`` of the grid (m)."""
-        return (self.grid_x[0], self.grid_x[-1], self.grid_y[0], self.grid_y[-1])
+        gx, gy = self.grid_x, self.grid_y
+        return (float(gx[0]), float(gx[-1]), float(gy[0]), float(gy[-1]))
 
     @property
     def node_area(self) -> float:
@@ -140,7 +143,7 @@ class ForceMap:
         return xy[v < threshold]
 
     # ----------------------------------------------------------------- lookups
-    def _bilinear(self, field: np.ndarray, xy) -> np.ndarray:
+    def _bilinear(self, field: np.ndarray, xy: ArrayLike) -> np.ndarray:
         a = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         gx, gy = self.grid_x, self.grid_y
         fx = (a[:, 0] - gx[0]) / self.resolution
@@ -165,12 +168,12 @@ class ForceMap:
             out += np.where(used, np.nan_to_num(f) * w, 0.0)
         return np.where(bad, np.nan, out)
 
-    def value_at(self, xy) -> np.ndarray:
+    def value_at(self, xy: ArrayLike) -> np.ndarray:
         """Bilinear force (N) at top-view points (N, 2); ``nan`` where a corner node that
         carries weight has no value."""
         return self._bilinear(self.values, xy)
 
-    def height_at(self, xy) -> np.ndarray:
+    def height_at(self, xy: ArrayLike) -> np.ndarray:
         """Bilinear surface z (m) at top-view points; ``nan`` without heights or off the map."""
         if self.heights is None:
             return np.full(len(np.asarray(xy, dtype=float).reshape(-1, 2)), np.nan)
@@ -184,17 +187,17 @@ def _axis(lo: float, hi: float, res: float) -> np.ndarray:
 
 
 def build_force_map(
-    positions,
-    force,
+    positions: ArrayLike,
+    force: ArrayLike,
     *,
-    normals=None,
+    normals: ArrayLike | None = None,
     depth: float = 0.0,
-    footprint=None,
+    footprint: Polygon | MultiPolygon | ArrayLike | None = None,
     resolution: float = 0.25e-3,
     method: str = "mls",
     radius: float | None = None,
     max_gap: float | None = None,
-    wrench=None,
+    wrench: ArrayLike | None = None,
 ) -> ForceMap:
     """Interpolate executed sweep samples into a :class:`ForceMap`.
 

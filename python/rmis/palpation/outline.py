@@ -24,10 +24,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline, splev, splrep
 from shapely.geometry import Polygon
 
-from ._checks import choice, finite_array, frozen, integer, non_negative
+from rmis._validate import choice, finite_array, frozen, integer, non_negative
 
 __all__ = ["OUTLINE_METHODS", "SplineOutline", "spline_outline"]
 
@@ -48,7 +49,7 @@ class SplineOutline:
     points: np.ndarray
     method: str
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("vertices", "centroid", "points"):
             object.__setattr__(self, name, frozen(np.asarray(getattr(self, name), float)))
 
@@ -61,7 +62,7 @@ class SplineOutline:
         return float(self.polygon.area)
 
 
-def _merge_angles(theta: np.ndarray, pts: np.ndarray):
+def _merge_angles(theta: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Sort by angle and merge runs closer than ``_SAME_ANGLE`` (also across ±π)."""
     order = np.argsort(theta, kind="stable")
     theta, pts = theta[order], pts[order]
@@ -70,15 +71,14 @@ def _merge_angles(theta: np.ndarray, pts: np.ndarray):
         groups[groups == groups[-1]] = 0
     n = groups.max() + 1
     count = np.bincount(groups, minlength=n).astype(float)
-    merged = np.column_stack(
+    return np.column_stack(
         [np.bincount(groups, weights=pts[:, i], minlength=n) / count for i in range(2)]
     )
-    return merged
 
 
 def spline_outline(
-    points,
-    centroid=None,
+    points: ArrayLike,
+    centroid: ArrayLike | None = None,
     n_vertices: int = 256,
     method: str = "polar",
     smoothing: float = 0.0,

@@ -8,9 +8,13 @@ test plant (``rmis.plant``).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from rmis._validate import integer, non_negative, positive
 
 
 @dataclass(frozen=True)
@@ -36,18 +40,20 @@ DEFAULT_BUMPS = (
 )
 
 
-def bump_force(xy: np.ndarray, bumps=DEFAULT_BUMPS, baseline: float = 0.3) -> np.ndarray:
+def bump_force(
+    xy: ArrayLike, bumps: Iterable[Bump] = DEFAULT_BUMPS, baseline: float = 0.3
+) -> np.ndarray:
     """Noise-free force at positions ``xy`` (..., 2)."""
-    xy = np.asarray(xy, dtype=float)
-    f = np.full(xy.shape[:-1], baseline)
+    p = np.asarray(xy, dtype=float)
+    f = np.full(p.shape[:-1], baseline)
     for b in bumps:
-        d2 = (xy[..., 0] - b.center[0]) ** 2 + (xy[..., 1] - b.center[1]) ** 2
+        d2 = (p[..., 0] - b.center[0]) ** 2 + (p[..., 1] - b.center[1]) ** 2
         f = f + b.amplitude * np.exp(-d2 / (2 * b.sigma**2))
     return f
 
 
 def raster_sweep(
-    bumps=DEFAULT_BUMPS,
+    bumps: Iterable[Bump] = DEFAULT_BUMPS,
     size: float = 0.04,
     line_spacing: float = 0.002,
     samples_per_line: int = 1000,
@@ -60,10 +66,14 @@ def raster_sweep(
     ``noise_std`` is the force sensor's noise (N), ``jitter_std`` the robot's tracking error
     (m), both Gaussian.
     """
-    if not size > 0 or not line_spacing > 0 or line_spacing > size:
-        raise ValueError(f"line_spacing: must be in (0, size], got {line_spacing} for size {size}")
-    if samples_per_line < 2:
-        raise ValueError(f"samples_per_line: must be at least 2, got {samples_per_line}")
+    bumps = tuple(bumps)
+    size = positive(size, "size")
+    line_spacing = positive(line_spacing, "line_spacing")
+    if line_spacing > size:
+        raise ValueError(f"line_spacing: must be <= size ({size:g}), got {line_spacing:g}")
+    samples_per_line = integer(samples_per_line, "samples_per_line", 2)
+    noise_std = non_negative(noise_std, "noise_std")
+    jitter_std = non_negative(jitter_std, "jitter_std")
     rng = np.random.default_rng(seed)
     n_lines = int(np.floor(size / line_spacing + 1e-9))
     ys = (np.arange(n_lines) - (n_lines - 1) / 2) * line_spacing
@@ -74,4 +84,4 @@ def raster_sweep(
     ]
     xy = np.concatenate(rows) + rng.normal(0.0, jitter_std, (n_lines * samples_per_line, 2))
     force = bump_force(xy, bumps) + rng.normal(0.0, noise_std, len(xy))
-    return SweepData(xy=xy, force=force, bumps=tuple(bumps))
+    return SweepData(xy=xy, force=force, bumps=bumps)

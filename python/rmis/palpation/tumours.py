@@ -34,7 +34,9 @@ tissue, and on a noisy flat map half the nodes are above the mean. The default r
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any, Protocol, cast
 
 import contourpy
 import numpy as np
@@ -42,13 +44,15 @@ from scipy import ndimage
 from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
-from ._checks import choice, frozen, non_negative, positive
+from rmis._validate import choice, frozen, integer, non_negative, positive
+
 from .centroids import mean_shift
 from .fm import ForceMap
 
 __all__ = [
     "DETECTION_RULES",
     "DroppedCluster",
+    "SurfaceHeights",
     "TumourEstimate",
     "TumourSearch",
     "default_bandwidth",
@@ -88,7 +92,7 @@ class TumourEstimate:
     contrast: float
     level: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "centroid", frozen(np.asarray(self.centroid, float)))
         object.__setattr__(self, "outline", frozen(np.asarray(self.outline, float)))
 
@@ -127,23 +131,29 @@ class TumourSearch:
     baseline: float
     spread: float
     threshold: float
-    bandwidths: dict = field(default_factory=dict)
+    bandwidths: dict[int, float] = field(default_factory=dict)
     dropped: tuple[DroppedCluster, ...] = ()
 
     def __len__(self) -> int:
         return len(self.tumours)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[TumourEstimate]:
         return iter(self.tumours)
 
-    def __getitem__(self, i) -> TumourEstimate:
+    def __getitem__(self, i: int) -> TumourEstimate:
         return self.tumours[i]
+
+
+class SurfaceHeights(Protocol):
+    """What :func:`find_tumours` reads of a surface: heights and normals at top-view points."""
+
+    def height_normal(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 def default_bandwidth(area: float, n_regions: int) -> float:
     """The bandwidth rule: clip(0.5 × sqrt(area / (π n_regions)), 2 mm, 10 mm) (m)."""
     area = non_negative(area, "area")
-    n = max(int(n_regions), 1)
+    n = max(integer(n_regions, "n_regions"), 1)
     r = math.sqrt(area / (math.pi * n))
     return float(np.clip(BANDWIDTH_FACTOR * r, MIN_BANDWIDTH, MAX_BANDWIDTH))
 
@@ -162,7 +172,9 @@ def _shoelace(p: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
-def _outline(fm: ForceMap, dev: np.ndarray, region: np.ndarray, level: float, peak: float):
+def _outline(
+    fm: ForceMap, dev: np.ndarray, region: np.ndarray, level: float, peak: float
+) -> np.ndarray | None:
     """The contour at ``level`` of ``dev`` (sign-corrected deviations, ``nan`` off the map)
     around ``region``. Nodes outside ``region`` that reach the level (a neighbouring cluster)
     and nodes off the map are pushed below it, so that the contour cannot leak out; the others
@@ -175,7 +187,11 @@ def _outline(fm: ForceMap, dev: np.ndarray, region: np.ndarray, level: float, pe
     r = fm.resolution
     gx = np.concatenate([[fm.grid_x[0] - r], fm.grid_x, [fm.grid_x[-1] + r]])
     gy = np.concatenate([[fm.grid_y[0] - r], fm.grid_y, [fm.grid_y[-1] + r]])
-    lines = contourpy.contour_generator(gx, gy, g, line_type="Separate").lines(level)
+    # line_type="Separate": one (K, 2) array per line.
+    lines = cast(
+        "list[np.ndarray]",
+        contourpy.contour_generator(gx, gy, g, line_type="Separate").lines(level),
+    )
     loops = [ln[:-1] for ln in lines if len(ln) >= 4 and np.allclose(ln[0], ln[-1])]
     if not loops:
         return None
@@ -200,7 +216,7 @@ def find_tumours(
     min_area: float = 3e-6,
     min_fraction: float = 0.02,
     outline_level: float | None = 0.5,
-    surface=None,
+    surface: SurfaceHeights | None = None,
 ) -> TumourSearch:
     """Tumour centroids and force-map outlines in ``fm`` (see the module docstring for the
     rules and their defaults).
@@ -260,7 +276,7 @@ def find_tumours(
         spread = _MAD_TO_SIGMA * float(np.median(np.abs(vals - baseline)))
         threshold = max(k * spread, range_fraction * float(np.abs(vals - baseline).max()))
     dev_all = v - baseline
-    result = dict(rule=rule, baseline=baseline, spread=spread, threshold=threshold)
+    result: dict[str, Any] = dict(rule=rule, baseline=baseline, spread=spread, threshold=threshold)
     if float(np.abs(vals - baseline).max()) == 0.0:
         return TumourSearch(
             (), "the force map is flat: no node deviates from its baseline", **result

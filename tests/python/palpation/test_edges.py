@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rmis.palpation import edge_scan_paths
 from rmis.palpation.edges import EDGE_METHODS, detect_edge, locate_edges, logistic4
-from rmis.palpation.paths import edge_scan_paths
-from rmis.plant.surfaces import SphereCap
+from rmis.plant import SphereCap
 
 NOISE = 0.003  # N, the plant's sensor noise
 MID = 4.1e-3

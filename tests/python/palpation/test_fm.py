@@ -10,7 +10,7 @@ from shapely.geometry import Point, box
 from rmis.palpation.fm import GAP_FACTOR, ForceMap, build_force_map
 from rmis.palpation.forcemap import default_mls_radius
 from rmis.palpation.synthetic import DEFAULT_BUMPS, bump_force, raster_sweep
-from rmis.plant.surfaces import SphereCap
+from rmis.plant import SphereCap
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from rmis.metrics import outline_metrics
 from rmis.palpation.fm import ForceMap, build_force_map
 from rmis.palpation.synthetic import DEFAULT_BUMPS, Bump, bump_force, raster_sweep
 from rmis.palpation.tumours import default_bandwidth, find_tumours
-from rmis.plant.surfaces import SphereCap
+from rmis.plant import SphereCap
 
 RES = 0.25e-3
 G = np.arange(-0.02, 0.02 + RES / 2, RES)

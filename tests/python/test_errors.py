@@ -1,0 +1,599 @@
+"""Every public entry point's errors name their argument (issue 9, item 2).
+
+As scikit-learn's ``check_estimator`` runs one set of checks on every estimator, one test runs
+here on every public callable of the packages below. ``REGISTRY`` holds, for each, a small valid
+call whose checked arguments are marked ``A(value, kind)``; the test makes the valid call, then
+substitutes the kind's bad values one argument at a time and asserts a ``ValueError`` whose
+message starts with the argument's name, or a field path beginning with it (``name:``,
+``name[``, ``name.``).
+
+A public callable in neither ``REGISTRY`` nor ``SKIP`` fails the second test: a new module
+registers its entry points here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import importlib
+import inspect
+import math
+import re
+import signal
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from rmis.control import ControllerParams, RcmImpedanceController
+from rmis.geometry import TriangleMesh
+from rmis.palpation import EdgePoint, ForceMap, TumourEstimate
+from rmis.plant import Plane, kinematics_from_urdf, phantom_from_dict, tool_urdf
+
+PACKAGES = ("palpation", "plant", "control", "geometry", "metrics", "pipeline")
+
+# ============================================================================ kinds of argument
+# A kind maps an argument's valid value to the bad values it must reject.
+
+Kind = Callable[[Any], list[Any]]
+
+
+def number(v: Any) -> list[Any]:
+    """Any finite number."""
+    return [math.nan, math.inf, True]
+
+
+def positive(v: Any) -> list[Any]:
+    """A number > 0 (lengths, durations, rates)."""
+    return [*number(v), -abs(v), 0.0]
+
+
+def non_negative(v: Any) -> list[Any]:
+    """A number >= 0."""
+    return [*number(v), -abs(v) if v else -1.0]
+
+
+def positive_or_inf(v: Any) -> list[Any]:
+    """A number > 0 where ``inf`` means no limit."""
+    return [math.nan, True, -abs(v), 0.0]
+
+
+def integer(minimum: int | None = None) -> Kind:
+    """An integer (no float, no bool), >= ``minimum`` if given."""
+    return lambda v: [True, v + 0.5] + ([] if minimum is None else [minimum - 1])
+
+
+def choice(v: Any) -> list[Any]:
+    """One of a set of strings."""
+    return ["no-such-option"]
+
+
+def array(v: Any) -> list[Any]:
+    """A finite array of a fixed number of dimensions: one more is wrong, so is a NaN."""
+    a = np.array(v, dtype=float)
+    nan = a.copy()
+    nan.flat[0] = math.nan
+    return [a[None], nan]
+
+
+def shaped(v: Any) -> list[Any]:
+    """An array of a fixed number of dimensions whose values are the callee's own business
+    (``nan`` is data there, or C++ reports it with the same name)."""
+    return [np.array(v, dtype=float)[None]]
+
+
+def vector(v: Any) -> list[Any]:
+    """A fixed-length tuple of finite numbers (one short is wrong: some take (2,) or (3,))."""
+    return [tuple(v[:-1]) if len(v) > 1 else (), (math.nan,) * len(v)]
+
+
+def positive_vector(v: Any) -> list[Any]:
+    """A fixed-length tuple of numbers > 0."""
+    return [*vector(v), (-abs(v[0]), *v[1:])]
+
+
+def strict(kind: Kind) -> Kind:
+    """A number in a spec (a file read as text): a string is a mistake, not a number."""
+    return lambda v: [*kind(v), str(v)]
+
+
+# ============================================================================ the registry
+
+
+@dataclass(frozen=True)
+class A:
+    """A checked argument of a registered call: its valid value and its kind."""
+
+    value: Any
+    kind: Kind
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A public callable's valid call: ``call`` returns fresh keyword arguments, the checked
+    ones (at any depth of a spec mapping or sequence) marked ``A``.
+
+    ``names`` says how an argument is reported when not by its own path (``"d.tumours.0.depth"``
+    is ``d.tumours[0].depth``): a key replaces that path (``{"geom": "outline"}``: the ``name``
+    given to ``as_polygon``), a key ending in a dot the path's head (``{"d.": ""}``: a spec's
+    fields are reported from its root). ``heavy``: the valid call runs the plant and is not made
+    here; each bad value must still fail, fast, with its name. ``via``: what the arguments are
+    passed through, for a callable that leaves its checks to its user.
+    """
+
+    call: Callable[[], dict[str, Any]]
+    names: dict[str, str] = field(default_factory=dict)
+    heavy: bool = False
+    via: Callable[..., Any] | None = None  # what reports the errors, if not the callable
+
+    def checked(self) -> dict[str, A]:
+        """The checked arguments by path (``"d.tumours.0.depth"``)."""
+        found: dict[str, A] = {}
+        _unwrap(self.call(), "", "", None, found)
+        return found
+
+    def kwargs(self, at: str = "", bad: Any = None) -> dict[str, Any]:
+        """The valid call's arguments, with ``bad`` at path ``at`` if given."""
+        return _unwrap(self.call(), "", at, bad, {})
+
+
+def _unwrap(node: Any, path: str, at: str, bad: Any, found: dict[str, A]) -> Any:
+    if path and path == at:
+        return bad
+    if isinstance(node, A):
+        found[path] = node
+        return node.value
+    if isinstance(node, dict):
+        return {k: _unwrap(v, f"{path}.{k}".lstrip("."), at, bad, found) for k, v in node.items()}
+    if isinstance(node, list | tuple):
+        return type(node)(_unwrap(v, f"{path}.{i}", at, bad, found) for i, v in enumerate(node))
+    return node
+
+
+_CACHE = Path(tempfile.gettempdir()) / "rmis-test-errors"
+_SQUARE_V = np.array([[-0.01, -0.01, 0], [0.01, -0.01, 0], [0.01, 0.01, 0], [-0.01, 0.01, 0.0]])
+_SQUARE_F = np.array([[0, 1, 2], [0, 2, 3]])  # with _SQUARE_V: a 2 cm square on z = 0
+_UP = np.tile([0.0, 0.0, 1.0], (81, 1))  # normals of the 9 × 9 grid below
+
+
+def _grid(n: int = 9, half: float = 0.01) -> np.ndarray:
+    """(n², 3) points of a grid on z = 0."""
+    g = np.linspace(-half, half, n)
+    xx, yy = np.meshgrid(g, g)
+    return np.column_stack([xx.ravel(), yy.ravel(), np.zeros(n * n)])
+
+
+def _square(half: float = 0.004) -> np.ndarray:
+    return half * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+
+
+def _ring(n: int = 24, r: float = 0.004) -> np.ndarray:
+    t = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    return np.column_stack([r * np.cos(t), r * np.sin(t)])
+
+
+def _bump(xy: np.ndarray) -> np.ndarray:
+    return 0.3 + 0.2 * np.exp(-(xy[..., 0] ** 2 + xy[..., 1] ** 2) / (2 * 0.002**2))
+
+
+def _profile() -> tuple[np.ndarray, np.ndarray]:
+    """An edge-scan profile: a step of 0.2 N at 4 mm, little noise."""
+    length, noise = np.linspace(0.0, 0.008, 80), np.random.default_rng(0).normal(0, 2e-3, 80)
+    return length, 0.3 + 0.2 / (1 + np.exp(-(length - 0.004) / 3e-4)) + noise
+
+
+class _Path:
+    """An edge-scan path along +x through the origin, as ``locate_edges`` reads it."""
+
+    index = 0
+    points = np.column_stack([np.linspace(0, 0.008, 17), np.zeros(17), np.full(17, -0.003)])
+    surface_points = points + np.array([0.0, 0.0, 0.003])
+
+    def coordinate(self, xy: Any) -> np.ndarray:
+        return np.asarray(xy, float)[:, 0]
+
+
+# fmt: off
+def _force_map_args() -> dict[str, Any]:
+    gx = np.arange(-20, 21) * 0.5e-3
+    values = _bump(np.stack(np.meshgrid(gx, gx), axis=-1))
+    return dict(grid_x=A(gx, array), grid_y=A(gx, array), resolution=A(0.5e-3, positive),
+                values=A(values, shaped),  # nan is a node off the map
+                mask=A(np.ones_like(values, bool), shaped))
+
+
+def _tiny_spec() -> dict[str, Any]:
+    """tests/python/data/tiny-disc.yaml with a sensor, its numbers checked as a file's."""
+    pos, nonneg = strict(positive), strict(non_negative)
+    disc = dict(shape=A("disc", choice), center=A([0.001, -0.0005], vector),
+                radius=A(0.0035, pos), depth=A(0.002, nonneg), height=A(0.003, pos),
+                youngs_modulus=A(60e3, pos))
+    return dict(
+        name="tiny-disc", tumours=[disc],
+        surface=dict(kind=A("plane", choice), size=[A(0.022, pos), 0.022], thickness=A(0.015, pos)),
+        material=dict(youngs_modulus=A(30e3, pos), poisson_ratio=0.49, friction=A(0.3, nonneg)),
+        sensor=dict(noise_std=A(0.003, nonneg), rate_hz=A(500, pos)))
+
+
+_FORCE_MAP = ForceMap(**Entry(_force_map_args).kwargs())
+_KINEMATICS = kinematics_from_urdf(tool_urdf(), tip="tip")
+_SQUARE_MESH = TriangleMesh(_SQUARE_V, _SQUARE_F)
+_TETRAHEDRON = TriangleMesh(
+    np.array([[0, 0, -0.004], [0.004, 0, -0.004], [0, 0.004, -0.004], [0, 0, -0.002]]),
+    np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+
+REGISTRY: dict[str, Entry] = {
+    # ------------------------------------------------------------------------ rmis.palpation
+    "rmis.palpation.CloudSurface": Entry(lambda: dict(
+        points=A(_grid(), array), normals=A(_UP, array), k=A(8, integer(1)))),
+    "rmis.palpation.ForceMap": Entry(_force_map_args),
+    "rmis.palpation.bin_seeds": Entry(lambda: dict(
+        points=A(_grid()[:, :2], shaped), bin_size=A(0.005, positive),
+        min_bin_freq=A(1, integer()))),
+    "rmis.palpation.build_force_map": Entry(lambda: dict(
+        positions=A(_grid(), array), force=A(_bump(_grid()[:, :2]), array),
+        normals=A(_UP, array), depth=A(0.001, non_negative),
+        resolution=A(0.5e-3, positive), method=A("mls", choice), radius=A(0.006, positive),
+        max_gap=A(0.01, positive_or_inf), wrench=A(np.zeros((81, 6)), array))),
+    "rmis.palpation.default_bandwidth": Entry(lambda: dict(
+        area=A(1e-4, non_negative), n_regions=A(2, integer()))),
+    "rmis.palpation.default_mls_radius": Entry(lambda: dict(xy=A(_grid()[:, :2], shaped))),
+    "rmis.palpation.detect_edge": Entry(lambda: dict(
+        lengths=A(_profile()[0], array), force=A(_profile()[1], array),
+        method=A("sigmoid", choice), smoothing=A(0.5e-3, positive), loss=A("soft_l1", choice),
+        min_snr=A(4.0, non_negative), min_r2=A(0.5, number), max_sigma=A(1e-3, positive),
+        edge_fraction=A(0.5, positive))),
+    "rmis.palpation.edge_scan_paths": Entry(lambda: dict(
+        surface=Plane(size=(0.02, 0.02)), outlines=[A(_square(), array)],
+        n_paths=A(8, integer(3)), centroids=[A((0.0, 0.0), vector)],
+        inner=A(0.002, non_negative), outer=A(0.002, non_negative),
+        depth=A(0.003, non_negative), step=A(0.5e-3, positive),
+        clearance=A(0.005, non_negative), direction=A("shortest", choice),
+        start_angle=A(0.0, number), normal_span=A(1e-3, positive))),
+    "rmis.palpation.find_tumours": Entry(lambda: dict(
+        fm=_FORCE_MAP, rule=A("robust", choice), k=A(4.0, non_negative),
+        range_fraction=A(0.2, non_negative), bandwidth=A(0.002, positive),
+        min_area=A(3e-6, non_negative), min_fraction=A(0.02, non_negative),
+        outline_level=A(0.5, non_negative))),
+    "rmis.palpation.interpolate_force_map": Entry(lambda: dict(
+        xy=A(_grid()[:, :2], shaped), values=A(_bump(_grid()[:, :2]), shaped),
+        grid_x=A(np.linspace(-0.01, 0.01, 5), shaped),
+        grid_y=A(np.linspace(-0.01, 0.01, 5), shaped),
+        method=A("mls", choice), radius=A(0.006, positive))),
+    "rmis.palpation.locate_edges": Entry(lambda: dict(
+        paths=[_Path()], profiles=[(A(_profile()[0], array), A(_profile()[1], array))],
+        method=A("sigmoid", choice), at=A("probe", choice)),
+        names={"profiles.0.0": "lengths", "profiles.0.1": "force"}),
+    "rmis.palpation.mean_shift": Entry(lambda: dict(
+        points=A(_grid()[:, :2], shaped), bandwidth=A(0.004, positive),
+        kernel=A("gaussian", choice), max_iter=A(300, integer(0)), tol=A(1e-3, non_negative))),
+    "rmis.palpation.project_to_offset": Entry(lambda: dict(
+        surface=Plane(size=(0.02, 0.02)), points=A(_grid(3, 0.005), array),
+        depth=A(0.003, non_negative))),
+    "rmis.palpation.raster_paths": Entry(lambda: dict(
+        surface=Plane(size=(0.02, 0.02)), depth=A(0.003, non_negative),
+        spacing=A(0.004, positive), step=A(0.001, positive), margin=A(0.002, non_negative),
+        roi=A(_square(0.006), array), angle=A(0.0, number), clearance=A(0.005, non_negative),
+        sample_pitch=A(0.001, positive), line_fit=A("ols", choice))),
+    "rmis.palpation.regression_line": Entry(lambda: dict(
+        points=A(_grid(3), array), along=A((1.0, 0.0), vector), method=A("ols", choice))),
+    "rmis.palpation.spline_outline": Entry(lambda: dict(
+        points=A(_ring(), array), centroid=A((0.0, 0.0), vector), n_vertices=A(64, integer(8)),
+        method=A("xy", choice), smoothing=A(0.0, non_negative), order=A("angle", choice))),
+    # ------------------------------------------------------------------------ rmis.metrics
+    "rmis.metrics.as_polygon": Entry(lambda: dict(
+        geom=A(_square(), array), name="outline"), names={"geom": "outline"}),
+    "rmis.metrics.hausdorff_distance": Entry(lambda: dict(
+        a=A(_square(), array), b=A(_square(0.005), array), tolerance=A(1e-5, positive))),
+    "rmis.metrics.match_outlines": Entry(lambda: dict(
+        actual=[A(_square(), array)], estimated=[A(_square(0.005), array)])),
+    "rmis.metrics.metrics_from_areas": Entry(lambda: dict(
+        tp=A(1e-5, non_negative), fp=A(1e-6, non_negative), fn=A(2e-6, non_negative),
+        total=A(1e-3, non_negative),
+        hausdorff=1e-4)),  # nan (unknown) and inf (an empty outline) are values
+    "rmis.metrics.multi_outline_metrics": Entry(lambda: dict(
+        actual=[A(_square(), array)], estimated=[A(_square(0.005), array)],
+        region=A(_square(0.01), array))),
+    "rmis.metrics.outline_metrics": Entry(lambda: dict(
+        actual=A(_square(), array), estimated=A(_square(0.005), array),
+        region=A(_square(0.01), array))),
+    # ------------------------------------------------------------------------ rmis.geometry
+    "rmis.geometry.PointCloud": Entry(lambda: dict(
+        points=A(_grid(3), array), normals=A(_UP[:9], array))),
+    "rmis.geometry.TriangleMesh": Entry(lambda: dict(
+        vertices=A(_SQUARE_V, array), faces=A(_SQUARE_F, shaped))),
+    "rmis.geometry.VerticalRayCaster": Entry(lambda: dict(
+        mesh=_SQUARE_MESH, cell=A(0.001, positive))),
+    "rmis.geometry.closest_points_on_triangles": Entry(lambda: dict(
+        p=A(_grid(2), array), a=A(np.zeros((4, 3)), array),
+        b=A(np.tile([1.0, 0, 0], (4, 1)), array), c=A(np.tile([0, 1.0, 0], (4, 1)), array))),
+    "rmis.geometry.split_components": Entry(lambda: dict(
+        mesh=_SQUARE_MESH, min_vertices=A(1, integer(1)))),
+    "rmis.geometry.parallel_lines": Entry(lambda: dict(
+        region=A(_square(0.01), array), spacing=A(0.002, positive), angle=A(0.3, number),
+        margin=A(0.001, non_negative), first=A(0.0005, non_negative))),
+    "rmis.geometry.sample_count": Entry(lambda: dict(
+        length=A(0.01, non_negative), step=A(0.001, positive))),
+    "rmis.geometry.top_view_outline": Entry(lambda: dict(
+        mesh=_SQUARE_MESH, simplify=A(1e-4, non_negative),
+        fill_holes_below=A(1e-6, non_negative))),
+    # ------------------------------------------------------------------------ rmis.plant
+    "rmis.plant.Plane": Entry(lambda: dict(size=A((0.02, 0.02), positive_vector))),
+    "rmis.plant.Cylinder": Entry(lambda: dict(
+        size=A((0.02, 0.02), positive_vector), radius=A(0.05, positive), axis=A("y", choice))),
+    "rmis.plant.SphereCap": Entry(lambda: dict(
+        size=A((0.02, 0.02), positive_vector), radius=A(0.05, positive))),
+    "rmis.plant.Disc": Entry(lambda: dict(
+        center=A((0.0, 0.0), vector), radius=A(0.004, positive), z_top=A(-0.002, number),
+        height=A(0.003, positive), youngs_modulus=A(6e4, positive))),
+    "rmis.plant.Ellipsoid": Entry(lambda: dict(
+        center=A((0.0, 0.0, -0.005), vector), radii=A((0.004, 0.003, 0.002), positive_vector),
+        youngs_modulus=A(6e4, positive), angle=A(0.3, number))),
+    "rmis.plant.ExtrudedPolygon": Entry(lambda: dict(
+        polygon=A(_square(), array), z_top=A(-0.002, number), height=A(0.003, positive),
+        youngs_modulus=A(6e4, positive))),
+    "rmis.plant.MeshSurface": Entry(lambda: dict(
+        mesh=_SQUARE_MESH, resolution=A(0.5e-3, positive))),
+    "rmis.plant.MeshTumour": Entry(lambda: dict(
+        mesh=_TETRAHEDRON, youngs_modulus=A(6e4, positive))),
+    "rmis.plant.Material": Entry(lambda: dict(
+        youngs_modulus=A(3e4, positive), poisson_ratio=A(0.49, number),
+        friction=A(0.3, non_negative), law=A("neo-hookean", choice))),
+    "rmis.plant.material_from_spec": Entry(lambda: dict(
+        d=_tiny_spec()["material"]), names={"d.": "material"}),
+    "rmis.plant.SensorSpec": Entry(lambda: dict(
+        noise_std=A(0.003, non_negative), rate_hz=A(500.0, positive),
+        bias_drift_tau=A(60.0, positive_or_inf), dropout_length=A(1, integer(1)))),
+    "rmis.plant.sensor_spec_from_dict": Entry(lambda: dict(
+        d={**_tiny_spec()["sensor"], "dropout_length": A(1, integer(1))}),
+        names={"d.": "sensor"}),
+    "rmis.plant.ForceSensor": Entry(lambda: dict(
+        spec={"noise_std": A(0.003, non_negative)}, rng=A(0, integer())),
+        names={"spec.": "sensor"}),
+    "rmis.plant.ContactParams": Entry(lambda: dict(
+        probe_radius=A(1e-3, positive), friction=A(0.3, non_negative),
+        viscous_damping=A(1.0, non_negative), stick_velocity=A(1e-4, positive))),
+    "rmis.plant.phantom_from_dict": Entry(lambda: dict(d=_tiny_spec()), names={"d.": ""}),
+    "rmis.plant.load_phantom": Entry(lambda: dict(spec=_tiny_spec()), names={"spec.": ""}),
+    "rmis.plant.tool_urdf": Entry(lambda: dict(
+        shaft_length=A(0.3, positive), ball_radius=A(0.001, positive))),
+    "rmis.plant.tool_urdf_path": Entry(lambda: dict(
+        shaft_length=A(0.3, positive), ball_radius=A(0.001, positive), cache_dir=_CACHE)),
+    "rmis.plant.PlantConfig": Entry(lambda: dict(
+        shaft_length=A(0.3, positive), trocar=A((0.0, 0.0, 0.1), vector),
+        trocar_height=A(0.1, positive), phantom_position=A((-0.5, -0.13, 0.05), vector),
+        phantom_yaw=A(0.0, number), dt=A(0.002, positive), seed=A(0, integer()),
+        home_clearance=A(0.01, positive), position_gain=A(0.3, positive),
+        velocity_gain=A(1.0, non_negative), solver_iterations=A(50, integer(1)),
+        gravity=A(9.81, number))),
+    "rmis.plant.save_top_view_png": Entry(lambda: dict(
+        phantom=A("planar", choice), path=_CACHE / "top.png", width=A(64, integer(16)),
+        height=A(48, integer(16))), heavy=True),  # draws the phantom
+    "rmis.plant.save_scene_png": Entry(lambda: dict(
+        phantom=A("planar", choice), path=_CACHE / "scene.png", width=A(64, integer(16)),
+        height=A(48, integer(16))), heavy=True),  # builds a plant and renders it
+    "rmis.plant.show": Entry(lambda: dict(
+        phantom_name_or_spec=A("planar", choice), out_path=_CACHE / "show.png"), heavy=True),
+    "rmis.plant.rcm_error": Entry(lambda: dict(
+        point=A((0.0, 0.0, 0.1), vector), a=A((0.0, 0.0, 0.0), vector),
+        b=A((0.0, 0.01, 0.2), vector))),
+    # ------------------------------------------------------------------------ rmis.control
+    # ControllerParams defers its checks to the C++ struct's validate(), run by the controller.
+    "rmis.control.ControllerParams": Entry(lambda: dict(
+        mass=A((1.0, 1.0, 1.0), positive_vector), stiffness=A((400.0, 400.0, 400.0), vector),
+        force_reference=A((0.0, 0.0, 0.0), vector), force_limit=A(5.0, positive),
+        rcm_limit=A(1e-3, positive), max_tip_speed=A(0.05, positive),
+        ik_max_iterations=A(50, integer(1)), ik_tolerance=A(1e-9, positive)),
+        via=lambda **kw: RcmImpedanceController(_KINEMATICS, (0, 0, 1), ControllerParams(**kw))),
+    "rmis.control.RcmImpedanceController": Entry(lambda: dict(
+        kinematics=_KINEMATICS, trocar=A((0.0, 0.0, 1.0), vector), dt=A(0.002, positive),
+        world_from_task=A(np.eye(4), array))),
+    "rmis.control.TouchOperator": Entry(lambda: dict(
+        scale=A(0.5, positive), tremor_amplitude=A(5e-5, non_negative),
+        tremor_band=A((8.0, 12.0), positive_vector), tremor_components=A(16, integer(1)),
+        seed=A(0, integer()), dt=A(0.002, positive),
+        workspace=A((0.2, 0.15, 0.1), positive_vector))),
+    "rmis.control.Trajectory": Entry(lambda: dict(
+        t=A(np.arange(5) * 0.002, array), positions=A(np.zeros((5, 3)), array),
+        intent="path", master=A(np.zeros((5, 3)), array),  # intent: a free label
+        force_reference=A(np.zeros((5, 3)), array), roll=A(np.zeros(5), array))),
+    "rmis.control.resample": Entry(lambda: dict(
+        points=A(_grid(2), array), speed=A(1e-3, positive), dt=A(0.002, positive))),
+    "rmis.control.check_trocar": Entry(lambda: dict(
+        phantom=phantom_from_dict(Entry(_tiny_spec).kwargs()), trocar=A((0.0, 0.0, 0.1), vector),
+        clearance=A(0.0, non_negative))),
+    "rmis.plant.load_chain": Entry(lambda: dict(
+        urdf=tool_urdf(), base=A("base_link", choice), tip=A("tip", choice))),
+    "rmis.plant.kinematics_from_urdf": Entry(lambda: dict(
+        urdf=tool_urdf(), base=A("base_link", choice), tip=A("tip", choice))),
+    "rmis.pipeline.teleop": Entry(lambda: dict(
+        phantom=A("planar", choice), seconds=A(0.1, positive), out_dir=_CACHE / "teleop",
+        seed=A(0, integer()), scale=A(0.5, positive), tremor_amplitude=A(5e-5, non_negative),
+        force=A(0.3, positive)), heavy=True),
+    "rmis.plant.Plant": Entry(lambda: dict(phantom=A("planar", choice)), heavy=True),
+    # ------------------------------------------------------------------------ rmis.pipeline
+    "rmis.pipeline.LocalizeOptions": Entry(lambda: dict(
+        depth=A(3e-3, non_negative), spacing=A(2e-3, positive), step=A(0.5e-3, positive),
+        margin=A(2e-3, non_negative), angle=A(0.0, number), speed=A(1e-3, positive),
+        edge_speed=A(2e-3, positive), dwell=A(6.0, non_negative),
+        stiffness=A(2000.0, positive), map_method=A("linear", choice),
+        map_resolution=A(0.25e-3, positive), mls_radius=A(4e-3, positive),
+        rule=A("robust", choice), k=A(4.0, non_negative), outline_level=A(0.5, non_negative),
+        min_area=A(3e-6, non_negative), edge_depth=A(3e-3, non_negative),
+        direction=A("shortest", choice), edge_method=A("sigmoid", choice),
+        edge_fraction=A(0.43, positive), min_snr=A(4.0, non_negative),
+        max_sigma=A(1e-3, positive), outline_method=A("polar", choice),
+        min_edges=A(4, integer(4)), locate_at=A("probe", choice))),
+    "rmis.pipeline.outline_from_edges": Entry(lambda: dict(
+        edges=[EdgePoint((*xy, 0), i, 0.004, 1e-4, "sigmoid", True, "")
+               for i, xy in enumerate(_ring(8))],
+        tumour=TumourEstimate((0.0, 0.0, 0.0), _ring(), 1, 100, 5e-5, 0.5, 0.2, 0.4),
+        min_edges=A(4, integer(4)),
+        method=A("polar", choice))),
+    "rmis.pipeline.localize": Entry(lambda: dict(
+        phantom=A("planar", choice), n_paths=A(8, integer(3)), seed=A(0, integer(0)),
+        surface=A("ground-truth", choice), spacing=A(2e-3, positive)), heavy=True),
+    "rmis.pipeline.acquire": Entry(lambda: dict(
+        phantom=A("planar", choice), seed=A(0, integer(0)), surface=A("ground-truth", choice),
+        spacing=A(2e-3, positive)), heavy=True),
+    # n_paths is checked before the acquisition is read, so none is needed to check it.
+    "rmis.pipeline.scan_edges": Entry(lambda: dict(
+        acquisition=None, n_paths=A(8, integer(3))), heavy=True),
+    "rmis.pipeline.localize_from": Entry(lambda: dict(
+        acquisition=None, n_paths=A(8, integer(3))), heavy=True),
+    "rmis.pipeline.table1": Entry(lambda: dict(
+        seeds=A(1, integer(1)), out_dir=None, paths=(A(8, integer(3)),),
+        phantoms=(A("planar", choice),)), heavy=True),
+}
+
+# Public callables with no argument to check: records the library builds (their fields are its
+# own outputs), abstract bases, and callables that take only objects checked above or a path.
+SKIP: dict[str, str] = {
+    **dict.fromkeys([f"rmis.{n}" for n in (
+        "palpation.DroppedCluster", "palpation.EdgeFit", "palpation.EdgePoint",
+        "palpation.MeanShiftResult", "palpation.SplineOutline", "palpation.TumourEstimate",
+        "palpation.TumourSearch", "metrics.OutlineMetrics", "plant.PlantState",
+        "control.ControllerState", "control.Resampled", "control.RunLog", "pipeline.TeleopResult",
+        "pipeline.Acquisition", "pipeline.EdgeScans", "pipeline.TumourOutline",
+        "pipeline.LocalizeResult", "pipeline.LocalizedTumour", "pipeline.Table1Result",
+        "pipeline.Table1Row")], "a result record"),
+    **dict.fromkeys([f"rmis.palpation.{n}" for n in ("Move", "SweepPath", "SweepPlan")],
+                    "a plan record, built by the planners"),
+    "rmis.palpation.logistic4": "a formula over any numbers (nan in, nan out), like a ufunc",
+    "rmis.plant.Surface": "an abstract base",
+    "rmis.plant.Tumour": "an abstract base",
+    "rmis.plant.Phantom": "built by phantom_from_dict and load_phantom, which check the spec",
+    "rmis.plant.ContactModel": "takes a Phantom and ContactParams",
+    "rmis.control.controller_for": "takes a Plant; its trocar goes to check_trocar",
+    "rmis.control.run": "runs a Plant with a controller and a Trajectory (checked above)",
+    "rmis.pipeline.plot_run": "takes a RunLog and a path",
+    "rmis.geometry.ParallelLines": "a result record, built by parallel_lines",
+    "rmis.geometry.connected_components": "takes a TriangleMesh",
+    "rmis.geometry.ClosestPointFinder": "takes a TriangleMesh",
+    "rmis.geometry.merge_meshes": "takes TriangleMeshes",
+    **dict.fromkeys([f"rmis.geometry.{n}" for n in (
+        "read_mesh", "read_point_cloud", "write_mesh", "write_point_cloud")],
+                    "file I/O: a path (format errors name the file) and a checked type"),
+    "rmis.pipeline.table1_csv": "takes Table1Rows and a path",
+    "rmis.pipeline.table1_markdown": "takes Table1Rows",
+}
+# fmt: on
+
+
+# (callable, argument) → why its errors do not name the argument yet, and where to fix that:
+# such a case is marked xfail(strict=True), so that the fix must also remove it from here.
+XFAIL: dict[tuple[str, str], str] = {}
+
+
+# ============================================================================ the checks
+
+
+@functools.cache
+def _public() -> dict[str, Any]:
+    """``rmis.<package>.<name>`` → each class and function in the packages' ``__all__`` (not
+    constants, nor type aliases, callable as they are)."""
+    out = {}
+    for pkg in PACKAGES:
+        mod = importlib.import_module(f"rmis.{pkg}")
+        objs = {f"rmis.{pkg}.{n}": getattr(mod, n) for n in mod.__all__}
+        out.update({k: o for k, o in objs.items() if inspect.isclass(o) or inspect.isroutine(o)})
+    return out
+
+
+def _split(path: str) -> list[str | int]:
+    return [int(p) if p.isdigit() else p for p in path.split(".")]
+
+
+def _reported(entry: Entry, path: str) -> str:
+    """How the message must name the argument at ``path``: ``a.b``, ``a[0]``, or its alias."""
+    head, rest = str(_split(path)[0]), _split(path)[1:]
+    for alias in sorted(entry.names, key=len, reverse=True):
+        if alias.endswith(".") and path.startswith(alias):
+            head, rest = entry.names[alias], _split(path[len(alias) :])
+            break
+        if path == alias or path.startswith(alias + "."):
+            head, rest = entry.names[alias], _split(path)[len(_split(alias)) :]
+            break
+    for p in rest:
+        head += f"[{p}]" if isinstance(p, int) else (f".{p}" if head else p)
+    return head
+
+
+class _TooSlow(BaseException):
+    """A call that got past its argument checks into the plant (so it is not a ValueError)."""
+
+
+_FAST_S = 10  # s
+
+
+def _stop(signum: int, frame: Any) -> None:
+    raise _TooSlow
+
+
+@contextlib.contextmanager
+def _fails_fast() -> Iterator[None]:
+    """A call with a bad argument must raise before it runs the plant."""
+    previous = signal.signal(signal.SIGALRM, _stop)
+    signal.alarm(_FAST_S)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _cases() -> Iterator[Any]:
+    for key, entry in REGISTRY.items():
+        yield pytest.param(key, "", id=f"{key}()")
+        for path in entry.checked():
+            reason = XFAIL.get((key, path))
+            marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+            yield pytest.param(key, path, id=f"{key}({path})", marks=marks)
+
+
+@pytest.mark.parametrize(("key", "path"), list(_cases()))
+def test_errors_name_their_argument(key: str, path: str) -> None:
+    entry = REGISTRY[key]
+    fn = entry.via or _public()[key]
+    if not path:
+        if not entry.heavy:
+            fn(**entry.kwargs())  # the valid call succeeds: each failure below is the bad value's
+        return
+    name = _reported(entry, path)
+    # An element of a sequence argument may be reported by the argument (``paths: …``).
+    whole = re.sub(r"(\[\d+\])+$", "", name)
+    pattern = re.compile(f"({re.escape(name)}|{re.escape(whole)})[:\\[.]")
+    arg = entry.checked()[path]
+    failures = []
+    for bad in arg.kind(arg.value):
+        try:
+            with _fails_fast():
+                fn(**entry.kwargs(path, bad))
+        except _TooSlow:
+            failures.append(f"{bad!r}: accepted (the call ran on past {_FAST_S} s)")
+        except ValueError as exc:
+            if not pattern.match(str(exc)):
+                failures.append(f"{bad!r}: {str(exc)!r}")
+        except Exception as exc:  # any other exception is what is reported
+            failures.append(f"{bad!r}: {type(exc).__name__}: {exc}")
+        else:
+            failures.append(f"{bad!r}: accepted")
+    head = f"{key}({path}=…): errors must start with {name!r}:"
+    assert not failures, "\n".join([head, *failures])
+
+
+def test_every_public_callable_is_registered() -> None:
+    public = _public()
+    missing = set(public) - set(REGISTRY) - set(SKIP)
+    assert not missing, f"register these in REGISTRY (or SKIP, with the reason): {sorted(missing)}"
+    stale = (set(REGISTRY) | set(SKIP)) - set(public)
+    assert not stale, f"no longer public, drop them: {sorted(stale)}"
+    for key, entry in REGISTRY.items():
+        params = inspect.signature(public[key]).parameters
+        takes_options = any(p.kind is p.VAR_KEYWORD for p in params.values())
+        unknown = {str(_split(p)[0]) for p in entry.kwargs()} - set(params)
+        assert takes_options or not unknown, f"{key}: no such parameters {sorted(unknown)}"
