@@ -3,6 +3,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "bindings/repr.hpp"
 #include "control/admittance.hpp"
 #include "control/kinematics.hpp"
 #include "control/rcm_controller.hpp"
@@ -10,6 +11,7 @@
 
 namespace py = pybind11;
 using namespace rmis::control;
+using rmis::bindings::fields_repr;
 
 namespace {
 
@@ -56,15 +58,19 @@ void bind_kinematics(py::module_& m) {
       .def_readonly("lower", &JointSpec::lower)
       .def_readonly("upper", &JointSpec::upper)
       .def_readonly("velocity", &JointSpec::velocity)
-      .def_readonly("child", &JointSpec::child);
+      .def_readonly("child", &JointSpec::child)
+      .def("__repr__", &fields_repr);
 
   py::class_<PoseJacobian>(m, "PoseJacobian", "Tip pose (4x4) and its 6 x n Jacobian [v; w].")
       .def_readonly("pose", &PoseJacobian::pose)
-      .def_readonly("jacobian", &PoseJacobian::jacobian);
+      .def_readonly("jacobian", &PoseJacobian::jacobian)
+      .def("__repr__", &fields_repr);
 
   py::class_<IkOptions> ik_options(m, "IkOptions",
                                    "Kinematics.ik settings: tolerance (m, rad), iterations, λ.");
-  ik_options.def(py::init<>()).def("validate", &IkOptions::validate);
+  ik_options.def(py::init<>())
+      .def("validate", &IkOptions::validate)
+      .def("__repr__", &fields_repr);
   FieldTable<IkOptions>(ik_options)
       .field("tolerance", &IkOptions::tolerance)
       .field("max_iterations", &IkOptions::max_iterations)
@@ -105,7 +111,7 @@ void bind_kinematics(py::module_& m) {
 void bind_admittance(py::module_& m) {
   py::class_<AdmittanceParams> admittance_params(
       m, "AdmittanceParams", "Per-axis M (kg), K (N/m), D (N·s/m; NaN: critically damped).");
-  admittance_params.def(py::init<>());
+  admittance_params.def(py::init<>()).def("__repr__", &fields_repr);
   FieldTable<AdmittanceParams>(admittance_params)
       .field("mass", &AdmittanceParams::mass)
       .field("stiffness", &AdmittanceParams::stiffness)
@@ -129,8 +135,9 @@ void bind_controller(py::module_& m) {
   py::class_<ControllerParams> params(
       m, "ControllerParams",
       "Controller settings; SI units, base frame. FIELDS lists them; see docs/control.md.");
-  params.def(py::init<>()).def("validate", &ControllerParams::validate,
-                               "ValueError naming the first bad field.");
+  params.def(py::init<>())
+      .def("validate", &ControllerParams::validate, "ValueError naming the first bad field.")
+      .def("__repr__", &fields_repr);
   FieldTable<ControllerParams>(params)
       .field("dt", &ControllerParams::dt)
       .field("trocar", &ControllerParams::trocar)
@@ -187,7 +194,8 @@ void bind_controller(py::module_& m) {
       .def_readonly("ik_residual", &ControllerState::ik_residual)
       .def_readonly("retractions", &ControllerState::retractions)
       .def_readonly("holding", &ControllerState::holding)
-      .def_readonly("q_command", &ControllerState::q_command);
+      .def_readonly("q_command", &ControllerState::q_command)
+      .def("__repr__", &fields_repr);
 
   // step is a few microseconds: releasing the GIL would cost more than it frees.
   py::class_<RcmImpedanceController>(m, "RcmImpedanceController",

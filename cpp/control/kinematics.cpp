@@ -235,7 +235,9 @@ Eigen::VectorXd Kinematics::ik(const Eigen::Ref<const Eigen::VectorXd>& position
     if (step > 0.2) dq *= 0.2 / step;
     q = (q + dq).cwiseMax(lower()).cwiseMin(upper());
   }
-  invalid("position", "not reached within " + format_number(options.tolerance) + " after " +
+  invalid("position", "(" + format_number(target[0]) + ", " + format_number(target[1]) + ", " +
+                          format_number(target[2]) + ") not reached within " +
+                          format_number(options.tolerance) + " after " +
                           format_number(options.max_iterations) +
                           " iterations from q0 (out of reach, or a singular start)");
 }

@@ -20,7 +20,8 @@ std::string fmt(const char* f, double a, double b = 0.0, double c = 0.0) {
 
 void require_vector(const Eigen::Ref<const Eigen::VectorXd>& v, Eigen::Index n,
                     const std::string& name) {
-  if (v.size() != n) invalid(name, "must have " + format_number(n) + " entries, got " + format_number(v.size()));
+  if (v.size() != n)
+    invalid(name, "must have " + format_number(n) + " entries, got " + format_number(v.size()));
 }
 
 // Rotation vector (axis × angle) of r; exact for small angles, unlike the skew part of r.

@@ -396,10 +396,6 @@ double empty_circle_p95(const Points2& p, const Triangulation& tri) {
 
 }  // namespace
 
-InterpolationMethod parse_interpolation_method(const std::string& name) {
-  return parse_enum(kInterpolationMethods, name, "method");
-}
-
 void InterpolationOptions::validate() const {
   require_enum(method, kInterpolationMethods, "method");
   if (radius != 0.0) require_positive_finite(radius, "radius");

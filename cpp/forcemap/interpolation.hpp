@@ -22,9 +22,6 @@ inline constexpr EnumName<InterpolationMethod> kInterpolationMethods[] = {
     {InterpolationMethod::Mls, "mls"},
 };
 
-// "linear" or "mls"; anything else throws std::invalid_argument naming `method`.
-InterpolationMethod parse_interpolation_method(const std::string& name);
-
 // How interpolate_grid works; the defaults here are the only ones (the Python wrapper and the
 // binding read them from this struct).
 struct InterpolationOptions {

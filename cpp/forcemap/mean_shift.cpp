@@ -216,10 +216,6 @@ namespace detail {
 double exp_nonpositive(double x) { return exp_core(x < -708.0 ? -708.0 : x); }
 }  // namespace detail
 
-MeanShiftKernel parse_mean_shift_kernel(const std::string& name) {
-  return parse_enum(kMeanShiftKernels, name, "kernel");
-}
-
 void MeanShiftOptions::validate() const {
   require_enum(kernel, kMeanShiftKernels, "kernel");
   require_at_least(max_iter, 0, "max_iter");

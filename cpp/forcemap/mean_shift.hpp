@@ -19,9 +19,6 @@ inline constexpr EnumName<MeanShiftKernel> kMeanShiftKernels[] = {
     {MeanShiftKernel::Flat, "flat"},
 };
 
-// "gaussian" or "flat"; anything else throws std::invalid_argument naming `kernel`.
-MeanShiftKernel parse_mean_shift_kernel(const std::string& name);
-
 // How mean_shift climbs (the bandwidth is part of the data's scale, so an argument of its own).
 // The defaults here are the only ones: the binding and the Python wrapper read them from it.
 struct MeanShiftOptions {

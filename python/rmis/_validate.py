@@ -28,6 +28,7 @@ __all__ = [
     "finite_array",
     "frozen",
     "integer",
+    "is_number",
     "non_negative",
     "number",
     "positive",
@@ -35,6 +36,11 @@ __all__ = [
 ]
 
 _NUMBER_TYPES = (int, float, np.integer, np.floating)
+
+
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a real number as a spec file means it: no bool, no string."""
+    return isinstance(value, _NUMBER_TYPES) and not isinstance(value, (bool, np.bool_))
 
 
 def number(

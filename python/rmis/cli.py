@@ -5,25 +5,23 @@ from __future__ import annotations
 import argparse
 import re
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from rmis import __version__
-from rmis.demo import run_force_map_demo
-from rmis.metrics import RESULT_KEYS
-from rmis.pipeline import LocalizeResult, localize, table1, teleop
-from rmis.pipeline.table1 import DIGITS, HEADERS, format_number
-from rmis.plant.phantom import parse_yaml
-from rmis.plant.render import show
+
+# The commands' modules load PyBullet and matplotlib (about 1.5 s): each command imports its own
+# inside its function, so that `rmis --help` and a mistyped argument answer at once.
+if TYPE_CHECKING:
+    from rmis.pipeline import LocalizeResult
+    from rmis.pipeline import Progress as ProgressCallback
 
 __all__ = ["build_parser", "main"]
-
-ProgressCallback = Callable[[str, float], None]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -69,6 +67,8 @@ def _progress(enabled: bool, overall: str | None = None) -> Iterator[ProgressCal
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from rmis.demo import run_force_map_demo
+
     r = run_force_map_demo(args.out, seed=args.seed)
     print(f"force map and centroids: {r.figure}")
     print(f"summary: {r.summary}")
@@ -82,12 +82,16 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _plant_show(args: argparse.Namespace) -> int:
+    from rmis.plant.render import show
+
     for path in show(args.phantom, args.out):
         print(path)
     return 0
 
 
 def _teleop(args: argparse.Namespace) -> int:
+    from rmis.pipeline import teleop
+
     r = teleop(args.phantom, seconds=args.seconds, out_dir=args.out, seed=args.seed)
     for path in (r.log_csv, r.log_npz, r.plot_png, r.summary_json):
         print(path)
@@ -99,6 +103,8 @@ def _teleop(args: argparse.Namespace) -> int:
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
     """``--set KEY=VALUE`` pairs as keyword options; values are read as YAML scalars (``2e-3``,
     ``true``, ``null``, ``mls``), so they type themselves as a spec file's would."""
+    from rmis.plant.phantom import parse_yaml
+
     options = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
@@ -112,6 +118,9 @@ def _options(pairs: Sequence[str]) -> dict[str, Any]:
 
 
 def _print_localize(r: LocalizeResult) -> None:
+    from rmis.metrics import RESULT_KEYS
+    from rmis.pipeline.table1 import DIGITS, HEADERS, format_number
+
     t = Table(title=f"{r.phantom}, {r.paths} paths per tumour")
     t.add_column("metric")
     t.add_column("all", justify="right")
@@ -136,6 +145,8 @@ def _print_localize(r: LocalizeResult) -> None:
 
 
 def _localize(args: argparse.Namespace) -> int:
+    from rmis.pipeline import localize
+
     with _progress(not args.no_progress) as progress:
         r = localize(
             args.phantom,
@@ -154,6 +165,8 @@ def _localize(args: argparse.Namespace) -> int:
 
 
 def _table1(args: argparse.Namespace) -> int:
+    from rmis.pipeline import table1
+
     with _progress(not args.no_progress, overall="table1") as progress:
         r = table1(
             seeds=args.seeds,

@@ -27,7 +27,7 @@ from scipy.optimize import linear_sum_assignment
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from rmis._validate import finite_array, non_negative, positive
+from rmis._validate import finite_array, is_number, non_negative, positive
 
 __all__ = [
     "RESULT_KEYS",
@@ -151,7 +151,7 @@ def as_polygon(geom: Outline | BaseGeometry, name: str) -> Polygon | MultiPolygo
 def _region(region: Outline | float) -> tuple[BaseGeometry | None, float]:
     """``region``: a polygon / vertex array (the top view of the reconstructed surface) or its
     area as a number (m²)."""
-    if isinstance(region, int | float | np.floating | np.integer) and not isinstance(region, bool):
+    if is_number(region):
         return None, positive(region, "region")
     poly = as_polygon(region, "region")
     return poly, float(poly.area)

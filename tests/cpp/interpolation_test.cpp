@@ -239,7 +239,6 @@ TEST(Interpolation, RejectsBadInputNamingTheArgument) {
   InterpolationOptions o = with(InterpolationMethod::Mls);
   o.radius = -1.0;
   expect_invalid([&] { interpolate_grid(s.xy, s.v, g, g, o); }, "radius");
-  expect_invalid([&] { rmis::forcemap::parse_interpolation_method("cubic"); }, "method");
   o = InterpolationOptions{};
   o.threads = -1;
   expect_invalid([&] { interpolate_grid(s.xy, s.v, g, g, o); }, "threads");
@@ -253,7 +252,6 @@ TEST(InterpolationOptions, DefaultsAreValidAndBadFieldsAreNamed) {
   EXPECT_EQ(defaults.threads, 0);
   EXPECT_EQ(defaults.pool_fraction, 1.0 / 16.0);
   defaults.validate();
-  EXPECT_EQ(rmis::forcemap::parse_interpolation_method("mls"), InterpolationMethod::Mls);
   auto bad = [](auto change) {
     InterpolationOptions o;
     change(o);

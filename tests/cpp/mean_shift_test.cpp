@@ -250,13 +250,10 @@ TEST(MeanShift, BadInputThrowsNamingTheArgument) {
   expect_throws_naming([&] { shift(p, 1.0, F, p, -1); }, "max_iter");
   expect_throws_naming([&] { shift(p, 1.0, F, p, 300, -1e-3); }, "tol");
   expect_throws_naming([&] { shift(p, 1.0, static_cast<MeanShiftKernel>(7), p); }, "kernel");
-  expect_throws_naming([&] { parse_mean_shift_kernel("epanechnikov"); }, "kernel");
   expect_throws_naming([&] { bin_seeds(p, 0.0); }, "bin_size");
   expect_throws_naming([&] { bin_seeds(p, 1.0, 0); }, "min_bin_freq");
   expect_throws_naming([&] { bin_seeds(col({1e300}), 1e-300); }, "bin_size");
   expect_throws_naming([&] { shift(p, 1.0, F, p, 300, 1e-3, -1); }, "threads");
-  EXPECT_EQ(parse_mean_shift_kernel("gaussian"), MeanShiftKernel::Gaussian);
-  EXPECT_EQ(parse_mean_shift_kernel("flat"), MeanShiftKernel::Flat);
 }
 
 TEST(MeanShiftOptions, DefaultsAreValidAndBadFieldsAreNamed) {

@@ -6,6 +6,8 @@
 #include <limits>
 
 #include "expect_invalid.hpp"
+#include "forcemap/interpolation.hpp"
+#include "forcemap/mean_shift.hpp"
 
 namespace {
 
@@ -65,6 +67,24 @@ TEST(Enums, ParseAndCheckAgainstTheOneNameTable) {
   rmis::require_enum(Colour::Red, kColours, "colour");
   expect_throws_naming([] { rmis::require_enum(static_cast<Colour>(4), kColours, "colour"); },
                        "colour: must be one of 'red', 'green', got the value 4");
+}
+
+// The forcemap tables (the bound enums' members come from them) parse their own names.
+TEST(Enums, ForcemapTablesParseTheirNames) {
+  using rmis::forcemap::InterpolationMethod;
+  using rmis::forcemap::MeanShiftKernel;
+  EXPECT_EQ(rmis::parse_enum(rmis::forcemap::kInterpolationMethods, "mls", "method"),
+            InterpolationMethod::Mls);
+  expect_throws_naming(
+      [] { rmis::parse_enum(rmis::forcemap::kInterpolationMethods, "cubic", "method"); },
+      "method: must be one of 'linear', 'mls', got 'cubic'");
+  EXPECT_EQ(rmis::parse_enum(rmis::forcemap::kMeanShiftKernels, "gaussian", "kernel"),
+            MeanShiftKernel::Gaussian);
+  EXPECT_EQ(rmis::parse_enum(rmis::forcemap::kMeanShiftKernels, "flat", "kernel"),
+            MeanShiftKernel::Flat);
+  expect_throws_naming(
+      [] { rmis::parse_enum(rmis::forcemap::kMeanShiftKernels, "epanechnikov", "kernel"); },
+      "kernel: must be one of 'gaussian', 'flat', got 'epanechnikov'");
 }
 
 }  // namespace

@@ -228,3 +228,13 @@ def test_all_lists_every_check():
         if callable(f) and not n.startswith("_") and getattr(f, "__module__", "") == v.__name__
     }
     assert set(v.__all__) == defined
+
+
+@pytest.mark.parametrize("value", [0, 1.5, np.float32(2.0), np.int64(-3), math.inf])
+def test_is_number_accepts_real_numbers(value):
+    assert v.is_number(value)
+
+
+@pytest.mark.parametrize("value", [True, np.bool_(False), "1.0", None, [1.0], np.array([1.0])])
+def test_is_number_rejects_bools_strings_and_containers(value):
+    assert not v.is_number(value)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from rmis import _core
-from rmis._validate import as_array, finite_array, integer, number, positive, vector
+from rmis._validate import as_array, finite_array, integer, is_number, number, positive, vector
 
 __all__ = ["FAULTS", "MODES", "ControllerParams", "ControllerState", "RcmImpedanceController"]
 
@@ -43,14 +43,14 @@ def _triple(value: Any) -> tuple[float, float, float]:
 
 def _axes(value: Any, name: str) -> tuple[float, float, float]:
     """Three per-axis numbers; a single number applies to all three."""
-    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+    if is_number(value):
         value = (value, value, value)
     return _triple(vector(value, name, 3, strict=True))
 
 
 def _damping(value: Any) -> tuple[float, float, float]:
     """Per-axis damping; ``None`` or NaN entries mean critical damping there."""
-    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+    if is_number(value):
         value = (value, value, value)
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
         raise ValueError(f"damping: must be a list of 3 numbers, got {value!r}")
@@ -110,7 +110,7 @@ class ControllerParams:
             if name == "ik_max_iterations":
                 object.__setattr__(self, name, integer(v, name))
                 continue
-            if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+            if is_number(v):
                 object.__setattr__(self, name, float(v))
             else:
                 number(v, name, strict=True)  # raises, naming the field
@@ -318,7 +318,7 @@ class RcmImpedanceController:
 
     def fk(self, q: Any) -> np.ndarray:
         """4×4 tip pose in the task frame (KDL)."""
-        t = np.asarray(self._kin.fk(np.asarray(q, dtype=np.float64)))
+        t = np.asarray(self._kin.fk(as_array(q, "q", 1)))
         out = np.eye(4)
         out[:3, :3] = self._rt @ t[:3, :3]
         out[:3, 3] = self.to_task(t[:3, 3])

@@ -38,8 +38,13 @@ TOUCH_WORKSPACE = (0.160, 0.120, 0.070)
 
 
 def _at_speed(points: np.ndarray, speed: float, dt: float) -> np.ndarray:
-    """The polyline ``points`` (M, 3) resampled at ``speed``, its first point included."""
-    return resample(points, speed, dt).positions
+    """The polyline ``points`` (M, 3) resampled at ``speed``, its first point included.
+
+    A zero-length polyline is its one point: callers drop the first sample of each piece, so
+    ``resample``'s two samples would add a tick that goes nowhere.
+    """
+    r = resample(points, speed, dt)
+    return r.positions[:1] if r.length[-1] == 0.0 else r.positions
 
 
 @dataclass(frozen=True)

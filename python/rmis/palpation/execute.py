@@ -241,7 +241,7 @@ def execute_plan(
         first, or use a fresh plant, for a repeatable run: the sensor noise comes from the
         plant's seed).
     controller : an :class:`rmis.control.RcmImpedanceController` of this plant; default
-        ``RcmImpedanceController.from_plant(plant, params=palpation_params())``. It is reset
+        ``rmis.control.controller_for(plant, params=palpation_params())``. It is reset
         (``idle``) before the first tick and runs continuously through the plan.
     speed : along the sweep paths (m/s).
     travel_speed : along the moves (m/s).

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from rmis import _core
-from rmis._validate import finite_array, integer, number, positive
+from rmis._validate import as_array, finite_array, integer, number, positive
 from rmis.plant._bullet import connect_direct, pybullet
 from rmis.plant.contact import ContactModel, ContactParams
 from rmis.plant.phantom import Phantom, load_phantom
@@ -286,7 +286,7 @@ class Plant:
 
     def fk(self, q: Any) -> np.ndarray:
         """4x4 tip (ball centre) pose in the phantom frame for joint angles ``q`` (KDL)."""
-        t = self.kinematics.fk(np.asarray(q, dtype=np.float64))
+        t = self.kinematics.fk(as_array(q, "q", 1))
         return np.linalg.inv(self.world_from_phantom) @ t
 
     def ik(self, tip_position: Any, axis: Any = None, q0: Any = None) -> np.ndarray:
@@ -303,9 +303,8 @@ class Plant:
             axis = d
         axis = np.asarray(_vec(axis, 3, "axis"))
         rot = self.world_from_phantom[:3, :3]
-        seed = self.home_q if q0 is None else q0
-        q0 = np.asarray(seed, dtype=np.float64)
-        return self.kinematics.ik(self.to_world(tip), rot @ axis, q0)
+        seed = self.home_q if q0 is None else as_array(q0, "q0", 1)
+        return self.kinematics.ik(self.to_world(tip), rot @ axis, seed)
 
     # ------------------------------------------------------------------ the loop
     def reset(self, q0: Any = None) -> PlantState:

@@ -210,3 +210,17 @@ def re_escape(s: str) -> str:
     import re
 
     return re.escape(s)
+
+
+def test_core_structs_repr_their_fields(plant):
+    params = repr(_core.control.ControllerParams())
+    assert params.startswith("ControllerParams(") and "force_limit=" in params
+    assert "admittance=AdmittanceParams(mass=array(shape=(3,)" in params
+    ik = repr(_core.control.IkOptions())
+    assert ik.startswith("IkOptions(tolerance=") and "max_iterations=" in ik
+    s = plant.reset()
+    ctrl = controller_for(plant)
+    ctrl.step(s.tip_position, np.zeros(6), s.q)
+    state = repr(ctrl.base_state)
+    assert state.startswith("ControllerState(mode=Mode.tracking, fault=Fault.none")
+    assert "q_command=array(shape=(" in state
