@@ -4,19 +4,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 
 #include "common/validate.hpp"
 
 namespace rmis::control {
 
 namespace {
-
-std::string fmt(const char* f, double a, double b = 0.0, double c = 0.0) {
-  char buf[160];
-  std::snprintf(buf, sizeof buf, f, a, b, c);
-  return buf;
-}
 
 void require_vector(const Eigen::Ref<const Eigen::VectorXd>& v, Eigen::Index n,
                     const std::string& name) {
@@ -182,8 +175,9 @@ bool RcmImpedanceController::measure(const Eigen::Ref<const Eigen::VectorXd>& wr
   for (int i = 0; i < n; ++i) {
     if (q[i] < kin_.lower()[i] || q[i] > kin_.upper()[i]) {
       fault(Fault::JointLimit, "joint limit: " + kin_.joint_names()[i] +
-                                   fmt(" measured at %.6g rad, outside [%.6g, %.6g]", q[i],
-                                       kin_.lower()[i], kin_.upper()[i]));
+                                   " measured at " + format_number(q[i]) + " rad, outside [" +
+                                   format_number(kin_.lower()[i]) + ", " +
+                                   format_number(kin_.upper()[i]) + "]");
       return false;
     }
   }
@@ -196,13 +190,14 @@ bool RcmImpedanceController::measure(const Eigen::Ref<const Eigen::VectorXd>& wr
   tip_prev_ = tip;
   state_.rcm_error = line_distance(params_.trocar, tip, rot.col(2));
   if (state_.tip_speed > params_.tip_speed_limit) {
-    fault(Fault::TipSpeed, fmt("tip speed: measured %.4g m/s > limit %.4g m/s",
-                               state_.tip_speed, params_.tip_speed_limit));
+    fault(Fault::TipSpeed, "tip speed: measured " + format_number(state_.tip_speed) +
+                               " m/s > limit " + format_number(params_.tip_speed_limit) + " m/s");
     return false;
   }
   if (state_.rcm_error > params_.rcm_limit) {
-    fault(Fault::Rcm, fmt("rcm: the shaft passes %.4g mm from the trocar > limit %.4g mm",
-                          state_.rcm_error * 1e3, params_.rcm_limit * 1e3));
+    fault(Fault::Rcm, "rcm: the shaft passes " + format_number(state_.rcm_error * 1e3) +
+                          " mm from the trocar > limit " + format_number(params_.rcm_limit * 1e3) +
+                          " mm");
     return false;
   }
   return true;
@@ -309,14 +304,14 @@ bool RcmImpedanceController::solve_ik(const Eigen::Vector3d& p_target,
       if (q[i] <= lo_[i] || q[i] >= hi_[i]) {
         fault(Fault::JointLimit,
               "joint limit: " + kin_.joint_names()[i] +
-                  fmt(" would pass its limit [%.6g, %.6g] rad to reach the target", lo_[i],
-                      hi_[i]));
+                  " would pass its limit [" + format_number(lo_[i]) + ", " +
+                  format_number(hi_[i]) + "] rad to reach the target");
         return false;
       }
     }
-    fault(Fault::Ik, fmt("ik: no solution within %.3g after %g iterations (residual %.3g); "
-                         "the target may be out of reach or singular",
-                         params_.ik_tolerance, params_.ik_max_iterations, residual));
+    fault(Fault::Ik, "ik: no solution within " + format_number(params_.ik_tolerance) + " after " +
+                         format_number(params_.ik_max_iterations) + " iterations (residual " +
+                         format_number(residual) + "); the target may be out of reach or singular");
     return false;
   }
   state_.rcm_error_command =
