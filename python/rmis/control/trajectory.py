@@ -31,10 +31,9 @@ class Trajectory:
     roll: np.ndarray | None = None  # (N,) rad
 
     def __post_init__(self) -> None:
-        pos = np.ascontiguousarray(self.positions, dtype=np.float64)
-        if pos.ndim != 2 or pos.shape[1] != 3 or len(pos) == 0:
+        pos = finite_array(self.positions, "positions", (None, 3))
+        if len(pos) == 0:
             raise ValueError(f"positions: must have shape (N, 3) with N >= 1, got {pos.shape}")
-        pos = finite_array(pos, "positions", (None, 3))
         t = finite_array(self.t, "t", (len(pos),))
         object.__setattr__(self, "positions", pos)
         object.__setattr__(self, "t", t)

@@ -193,13 +193,14 @@ def write_mesh(path: PathLike, mesh: TriangleMesh, binary: bool = True) -> None:
         raise ValueError(f"mesh: expected a TriangleMesh, got {type(mesh).__name__}")
     p = Path(path).expanduser()
     ext = p.suffix.lower()
-    m = meshio.Mesh(mesh.vertices, [("triangle", mesh.faces.astype(np.int32))])
     if ext == ".ply":
         write_ply(p, mesh.vertices, mesh.faces, None, binary)
-    elif ext == ".obj":
-        meshio_obj.write(p, m)
-    elif ext == ".stl":
-        meshio_stl.write(p, m, binary=binary)
+    elif ext in (".obj", ".stl"):
+        m = meshio.Mesh(mesh.vertices, [("triangle", mesh.faces.astype(np.int32))])
+        if ext == ".obj":
+            meshio_obj.write(p, m)
+        else:
+            meshio_stl.write(p, m, binary=binary)
     elif ext == ".vtk":
         write_polydata(p, mesh.vertices, mesh.faces, binary)
     else:

@@ -29,7 +29,6 @@ normal force and wrench of its bin (≈50 ticks at the defaults, so the 3 mN sen
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -264,8 +263,6 @@ def execute_plan(
     tare_clearance = non_negative(tare_clearance, "tare_clearance")
     if controller is None:
         controller = controller_for(plant, params=palpation_params())
-    if not math.isclose(controller.dt, plant.dt, rel_tol=1e-12):
-        raise ValueError(f"controller: its dt ({controller.dt}) differs from the plant's")
     surface = plant.phantom.surface if surface is None else surface
     dt = float(plant.dt)
     radius = float(plant.contact.params.probe_radius)
